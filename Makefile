@@ -1,0 +1,35 @@
+# Bootstraps a .venv on first use; later runs reuse it (re-installed when pyproject.toml changes).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test test-slow lint bench table clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
+	@$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots]'
+	@touch $@
+
+demo: $(STAMP)
+	@$(PY) -m companion.cli.demo
+
+test: $(STAMP)
+	@$(PY) -m ruff check .
+	@$(PY) -m pytest -q
+
+test-slow: $(STAMP)
+	@$(PY) -m pytest -q -m slow
+
+lint: $(STAMP)
+	@$(PY) -m ruff check .
+
+bench: $(STAMP)
+	@$(VENV)/bin/scp-bench speed
+
+table: $(STAMP)
+	@$(VENV)/bin/scp-bench table --jobs 2 --out results
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""Mission YAML -> frozen dataclasses, validated on load."""

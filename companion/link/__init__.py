@@ -1,0 +1,1 @@
+"""MAVLink transport: connection, our heartbeat, the trusted-sender filter, typed events."""

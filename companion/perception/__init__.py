@@ -1,0 +1,1 @@
+"""OBSTACLE_DISTANCE / DISTANCE_SENSOR -> obstacle points (local NED) -> distance field."""

@@ -1,0 +1,1 @@
+"""SCP-MPPI and baselines: pure numpy/scipy, no MAVLink, no simulator."""

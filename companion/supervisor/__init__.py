@@ -1,0 +1,1 @@
+"""The safety state machine: decides what setpoint, if any, goes out."""
