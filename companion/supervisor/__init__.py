@@ -1,1 +1,35 @@
 """The safety state machine: decides what setpoint, if any, goes out."""
+
+from companion.supervisor.limits import LimitParams, backaway_velocity, clamp_velocity
+from companion.supervisor.machine import (
+    ENGAGED,
+    TERMINAL,
+    Decision,
+    Mode,
+    Observation,
+    Request,
+    Setpoint,
+    State,
+    Supervisor,
+    SupervisorParams,
+    Transition,
+)
+from companion.supervisor.watchdog import SystemdNotifier
+
+__all__ = [
+    "ENGAGED",
+    "TERMINAL",
+    "Decision",
+    "LimitParams",
+    "Mode",
+    "Observation",
+    "Request",
+    "Setpoint",
+    "State",
+    "Supervisor",
+    "SupervisorParams",
+    "SystemdNotifier",
+    "Transition",
+    "backaway_velocity",
+    "clamp_velocity",
+]

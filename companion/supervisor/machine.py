@@ -1,0 +1,471 @@
+"""The supervisor: an explicit safety state machine, pure and driven by injected time.
+
+The daemon builds an :class:`Observation` every control tick (what the link, the state
+tracker, perception and the planner know right now) and calls :meth:`Supervisor.step`; the
+returned :class:`Decision` says which setpoint, if any, goes out and which autopilot requests
+to make. The supervisor never touches a socket and never reads a clock, so every transition
+is testable with hand-made observations.
+
+    WAIT_LINK -> WAIT_DATA -> [WAIT_ARMABLE -> ARMING -> TAKEOFF]   (auto_arm_takeoff)
+                           -> [WAIT_AIRBORNE]                       (pilot arms and takes off)
+              -> PRESTREAM -> ENGAGING -> FLYING -> ARRIVED
+    FLYING <-> GUARD (raw clearance below the guard), FLYING -> BRAKING -> HOLDING (stale data
+    or planner fault, resume when healthy), any engaged state -> PILOT (mode taken away) or
+    LINK_LOST; FLYING -> GEOFENCE. Terminal states carry an exit reason.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.supervisor.limits import LimitParams, backaway_velocity, clamp_velocity
+
+log = logging.getLogger(__name__)
+
+
+class State(enum.Enum):
+    """Supervisor states; the value is the name shown in logs and STATUSTEXT."""
+
+    WAIT_LINK = "WAIT_LINK"
+    WAIT_DATA = "WAIT_DATA"
+    WAIT_ARMABLE = "WAIT_ARMABLE"
+    ARMING = "ARMING"
+    TAKEOFF = "TAKEOFF"
+    WAIT_AIRBORNE = "WAIT_AIRBORNE"
+    PRESTREAM = "PRESTREAM"
+    ENGAGING = "ENGAGING"
+    FLYING = "FLYING"
+    GUARD = "GUARD"
+    BRAKING = "BRAKING"
+    HOLDING = "HOLDING"
+    ARRIVED = "ARRIVED"
+    PILOT = "PILOT"
+    LINK_LOST = "LINK_LOST"
+    GEOFENCE = "GEOFENCE"
+    FAILED = "FAILED"
+
+
+class Mode(enum.Enum):
+    """What the autopilot's current flight mode means to us (the adapter maps its modes)."""
+
+    OFFBOARD = "offboard"  # PX4 OFFBOARD / ArduPilot GUIDED: we command
+    HOLD = "hold"  # PX4 AUTO.LOITER / ArduPilot BRAKE or LOITER
+    LAND = "land"
+    TAKEOFF = "takeoff"  # PX4 AUTO.TAKEOFF
+    OTHER = "other"  # any pilot mode (POSCTL, ALTHOLD, ...)
+    UNKNOWN = "unknown"  # no HEARTBEAT yet
+
+
+class Request(enum.Enum):
+    """Requests to the autopilot adapter; the daemon rate-limits nothing, the supervisor does."""
+
+    ARM = "arm"
+    TAKEOFF = "takeoff"
+    ENGAGE = "engage"  # PX4 OFFBOARD / ArduPilot GUIDED
+    HOLD = "hold"
+    LAND = "land"
+
+
+class Setpoint(enum.Enum):
+    """Which velocity goes out this tick."""
+
+    NONE = "none"  # send nothing (pilot has control, or no link)
+    ZERO = "zero"  # zero velocity: brake / hold position / pre-stream
+    PLAN = "plan"  # the current plan sampled at the current time (clamped)
+    BACKAWAY = "backaway"  # away from the nearest raw scan hit, guard speed
+
+
+ENGAGED = frozenset(
+    {State.PRESTREAM, State.ENGAGING, State.FLYING, State.GUARD, State.BRAKING, State.HOLDING}
+)
+TERMINAL = frozenset({State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENCE, State.FAILED})
+
+
+@dataclass(frozen=True)
+class SupervisorParams:
+    """Thresholds and policies of the safety state machine (seconds, metres)."""
+
+    auto_arm_takeoff: bool = False
+    takeoff_alt_m: float = 2.0
+    odometry_timeout_s: float = 0.5
+    scan_timeout_s: float = 0.6
+    link_timeout_s: float = 3.0
+    hold_after_stale_s: float = 2.0
+    prestream_s: float = 1.0
+    request_retry_s: float = 1.0
+    armable_timeout_s: float = 90.0
+    arm_timeout_s: float = 15.0
+    takeoff_timeout_s: float = 30.0
+    engage_timeout_s: float = 10.0
+    arrive_radius_m: float = 0.5
+    on_arrival: str = "hold"
+    reengage_after_pilot: bool = False
+    reengage_after_link_loss: bool = False
+    limits: LimitParams = field(default_factory=LimitParams)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "takeoff_alt_m", "odometry_timeout_s", "scan_timeout_s", "link_timeout_s",
+            "prestream_s", "request_retry_s", "armable_timeout_s", "arm_timeout_s",
+            "takeoff_timeout_s", "engage_timeout_s", "arrive_radius_m",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.hold_after_stale_s) and self.hold_after_stale_s >= 0):
+            raise ValueError(f"hold_after_stale_s must be >= 0, got {self.hold_after_stale_s!r}")
+        if self.on_arrival not in ("hold", "land"):
+            raise ValueError(f"on_arrival must be 'hold' or 'land', got {self.on_arrival!r}")
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything the supervisor may look at in one tick (monotonic seconds, local NED)."""
+
+    now_s: float
+    link_alive: bool
+    odometry_age_s: float  # math.inf before the first odometry
+    scan_age_s: float
+    mode: Mode = Mode.UNKNOWN
+    armed: bool = False
+    armable: bool = False
+    in_air: bool = False
+    pos_ned_m: np.ndarray | None = None  # (3,)
+    home_ned_m: np.ndarray | None = None  # (3,) where the mission started
+    goal_ned_m: np.ndarray | None = None  # (3,)
+    plan_vel_ned_m_s: np.ndarray | None = None  # (3,) the plan sampled now, None if none valid
+    planner_fault: str | None = None  # "overrun" / "exception: ..." / "non-finite" / None
+    clearance_m: float = math.inf  # raw scan: distance from the vehicle to the nearest hit
+    nearest_hit_ne_m: np.ndarray | None = None  # (2,) that hit, local north/east
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One state change, as logged and sent as STATUSTEXT."""
+
+    time_s: float
+    from_state: State
+    to_state: State
+    reason: str
+
+    def text(self) -> str:
+        return f"{self.from_state.value}->{self.to_state.value} {self.reason}"
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What to do this tick."""
+
+    state: State
+    setpoint: Setpoint
+    vel_ned_m_s: np.ndarray | None  # (3,) the velocity to send when setpoint is not NONE
+    requests: tuple[Request, ...] = ()
+    transition: Transition | None = None
+    done: bool = False
+    exit_reason: str | None = None
+
+
+_ZERO = np.zeros(3)
+
+
+class Supervisor:
+    """Explicit state machine. ``step(obs)`` once per control tick, in time order."""
+
+    def __init__(self, params: SupervisorParams) -> None:
+        self.params = params
+        self.state = State.WAIT_LINK
+        self.exit_reason: str | None = None
+        self._entered_s: float | None = None
+        self._last_request_s: dict[Request, float] = {}
+        self._unhealthy_since_s: float | None = None
+        self._transition: Transition | None = None
+        self._requests: list[Request] = []
+        self._pilot_waiting = False
+
+    # ------------------------------------------------------------------ helpers
+    def _go(self, obs: Observation, to: State, reason: str, **context: object) -> None:
+        ctx = " ".join(f"{k}={v}" for k, v in context.items())
+        full = f"reason={reason}" + (f" {ctx}" if ctx else "")
+        self._transition = Transition(obs.now_s, self.state, to, full)
+        log.warning("supervisor from=%s to=%s %s", self.state.value, to.value, full)
+        self.state = to
+        self._entered_s = obs.now_s
+        self._last_request_s.clear()
+
+    def _fail(self, obs: Observation, to: State, reason: str, **context: object) -> None:
+        self.exit_reason = reason
+        self._go(obs, to, reason, **context)
+
+    def _in_state_s(self, obs: Observation) -> float:
+        return 0.0 if self._entered_s is None else obs.now_s - self._entered_s
+
+    def _request(self, obs: Observation, req: Request) -> None:
+        """Ask the adapter once, then again every request_retry_s while still wanted."""
+        last = self._last_request_s.get(req)
+        if last is None or obs.now_s - last >= self.params.request_retry_s:
+            self._last_request_s[req] = obs.now_s
+            self._requests.append(req)
+
+    def _data_fresh(self, obs: Observation) -> bool:
+        return (
+            obs.odometry_age_s <= self.params.odometry_timeout_s
+            and obs.scan_age_s <= self.params.scan_timeout_s
+        )
+
+    def _stale_reason(self, obs: Observation) -> str | None:
+        if obs.odometry_age_s > self.params.odometry_timeout_s:
+            return "stale_odometry"
+        if obs.scan_age_s > self.params.scan_timeout_s:
+            return "stale_scan"
+        if obs.planner_fault is not None:
+            return "planner_" + obs.planner_fault.split(":")[0].replace(" ", "_")
+        if obs.plan_vel_ned_m_s is None:
+            return "no_plan"
+        return None
+
+    def _goal_distance_m(self, obs: Observation) -> float:
+        if obs.pos_ned_m is None or obs.goal_ned_m is None:
+            return math.inf
+        return float(np.linalg.norm(obs.goal_ned_m - obs.pos_ned_m))
+
+    def _alt_m(self, obs: Observation) -> float:
+        return -float(obs.pos_ned_m[2]) if obs.pos_ned_m is not None else 0.0
+
+    # ------------------------------------------------------------------ step
+    def step(self, obs: Observation) -> Decision:
+        """Advance the machine by one tick and say what to send."""
+        self._transition = None
+        self._requests = []
+        if self._entered_s is None:
+            self._entered_s = obs.now_s
+        setpoint = self._advance(obs)
+        vel = self._velocity(obs, setpoint)
+        return Decision(
+            state=self.state,
+            setpoint=setpoint,
+            vel_ned_m_s=vel,
+            requests=tuple(self._requests),
+            transition=self._transition,
+            done=self.state in TERMINAL,
+            exit_reason=self.exit_reason,
+        )
+
+    def _velocity(self, obs: Observation, setpoint: Setpoint) -> np.ndarray | None:
+        lim = self.params.limits
+        if setpoint is Setpoint.NONE:
+            return None
+        if setpoint is Setpoint.ZERO:
+            return _ZERO.copy()
+        if setpoint is Setpoint.BACKAWAY:
+            assert obs.pos_ned_m is not None
+            return backaway_velocity(obs.pos_ned_m, obs.nearest_hit_ne_m, lim)
+        assert obs.plan_vel_ned_m_s is not None and obs.pos_ned_m is not None
+        return clamp_velocity(obs.plan_vel_ned_m_s, obs.pos_ned_m, lim)
+
+    def _advance(self, obs: Observation) -> Setpoint:
+        """The transition table; returns the setpoint kind for this tick."""
+        p = self.params
+        s = self.state
+        if s in TERMINAL:
+            return self._terminal(obs)
+
+        if not obs.link_alive:
+            if s in ENGAGED:
+                if p.reengage_after_link_loss:
+                    self._go(obs, State.WAIT_LINK, "link_lost", reengage="yes", was=s.value)
+                else:
+                    self._fail(obs, State.LINK_LOST, "link_lost", was=s.value)
+            elif s is not State.WAIT_LINK:
+                self._go(obs, State.WAIT_LINK, "link_lost", was=s.value)
+            return Setpoint.NONE
+
+        if s in ENGAGED and s is not State.PRESTREAM and self._pilot_took_over(obs):
+            if p.reengage_after_pilot:
+                self._go(obs, State.WAIT_DATA, "pilot_takeover", mode=obs.mode.value,
+                         reengage="when_offboard")
+                self._pilot_waiting = True
+            else:
+                self._fail(obs, State.PILOT, "pilot_takeover", mode=obs.mode.value)
+            return Setpoint.NONE
+
+        handler = getattr(self, "_s_" + s.value.lower())
+        return handler(obs)
+
+    def _pilot_took_over(self, obs: Observation) -> bool:
+        """True when the mode is not ours while we command (HOLD is ours in HOLDING)."""
+        if self.state is State.ENGAGING:
+            return False
+        if self.state is State.HOLDING:
+            return obs.mode not in (Mode.HOLD, Mode.OFFBOARD)
+        return obs.mode is not Mode.OFFBOARD
+
+    # ------------------------------------------------------------------ per-state handlers
+    def _s_wait_link(self, obs: Observation) -> Setpoint:
+        self._go(obs, State.WAIT_DATA, "link_up")
+        return Setpoint.NONE
+
+    def _s_wait_data(self, obs: Observation) -> Setpoint:
+        if not self._data_fresh(obs):
+            return Setpoint.NONE
+        ctx = {"odom_age_s": f"{obs.odometry_age_s:.2f}", "scan_age_s": f"{obs.scan_age_s:.2f}"}
+        if self._pilot_waiting:
+            if obs.mode is Mode.OFFBOARD:
+                self._pilot_waiting = False
+                self._go(obs, State.FLYING, "pilot_handed_back", **ctx)
+                return self._s_flying(obs)
+            return Setpoint.NONE
+        if obs.armed and obs.in_air:
+            if obs.mode is Mode.OFFBOARD:
+                self._go(obs, State.FLYING, "already_offboard", **ctx)
+                return self._s_flying(obs)
+            self._go(obs, State.PRESTREAM, "data_fresh_airborne", **ctx)
+        elif self.params.auto_arm_takeoff:
+            self._go(obs, State.WAIT_ARMABLE, "data_fresh", **ctx)
+        else:
+            self._go(obs, State.WAIT_AIRBORNE, "data_fresh", **ctx)
+        return Setpoint.NONE
+
+    def _s_wait_airborne(self, obs: Observation) -> Setpoint:
+        if obs.armed and obs.in_air:
+            self._go(obs, State.PRESTREAM, "pilot_airborne", alt_m=f"{self._alt_m(obs):.1f}")
+        return Setpoint.NONE
+
+    def _s_wait_armable(self, obs: Observation) -> Setpoint:
+        if obs.armed:
+            self._go(obs, State.TAKEOFF, "already_armed")
+        elif obs.armable:
+            self._go(obs, State.ARMING, "armable")
+            self._request(obs, Request.ARM)
+        elif self._in_state_s(obs) > self.params.armable_timeout_s:
+            self._fail(obs, State.FAILED, "not_armable",
+                       waited_s=f"{self._in_state_s(obs):.0f}")
+        return Setpoint.NONE
+
+    def _s_arming(self, obs: Observation) -> Setpoint:
+        if obs.armed:
+            self._go(obs, State.TAKEOFF, "armed")
+            self._request(obs, Request.TAKEOFF)
+        elif self._in_state_s(obs) > self.params.arm_timeout_s:
+            self._fail(obs, State.FAILED, "arm_refused", waited_s=f"{self._in_state_s(obs):.0f}")
+        else:
+            self._request(obs, Request.ARM)
+        return Setpoint.NONE
+
+    def _s_takeoff(self, obs: Observation) -> Setpoint:
+        alt = self._alt_m(obs)
+        if obs.in_air and alt >= 0.9 * self.params.takeoff_alt_m:
+            self._go(obs, State.PRESTREAM, "takeoff_done", alt_m=f"{alt:.2f}")
+            return Setpoint.ZERO
+        if not obs.armed and self._in_state_s(obs) > self.params.request_retry_s * 3:
+            self._fail(obs, State.FAILED, "disarmed_during_takeoff")
+        elif self._in_state_s(obs) > self.params.takeoff_timeout_s:
+            self._fail(obs, State.FAILED, "takeoff_timeout", alt_m=f"{alt:.2f}")
+        elif not obs.in_air and obs.mode is not Mode.TAKEOFF:
+            self._request(obs, Request.TAKEOFF)
+        return Setpoint.NONE
+
+    def _s_prestream(self, obs: Observation) -> Setpoint:
+        if obs.mode is Mode.OFFBOARD:
+            self._go(obs, State.FLYING, "offboard_already")
+            return Setpoint.ZERO
+        if self._in_state_s(obs) >= self.params.prestream_s:
+            self._go(obs, State.ENGAGING, "prestream_done")
+            self._request(obs, Request.ENGAGE)
+        return Setpoint.ZERO
+
+    def _s_engaging(self, obs: Observation) -> Setpoint:
+        if obs.mode is Mode.OFFBOARD:
+            self._go(obs, State.FLYING, "engaged")
+            return Setpoint.ZERO
+        if self._in_state_s(obs) > self.params.engage_timeout_s:
+            self._fail(obs, State.FAILED, "engage_refused", mode=obs.mode.value)
+            return Setpoint.ZERO
+        self._request(obs, Request.ENGAGE)
+        return Setpoint.ZERO
+
+    def _flight_checks(self, obs: Observation) -> Setpoint | None:
+        """Arrival, geofence, guard and health checks shared by the flying states."""
+        lim = self.params.limits
+        dist = self._goal_distance_m(obs)
+        if dist <= self.params.arrive_radius_m:
+            self.exit_reason = "reached"
+            self._go(obs, State.ARRIVED, "reached", goal_dist_m=f"{dist:.2f}")
+            return self._terminal(obs)
+        if obs.pos_ned_m is not None and obs.home_ned_m is not None:
+            off_m = float(np.linalg.norm((obs.pos_ned_m - obs.home_ned_m)[:2]))
+            if off_m > lim.geofence_radius_m:
+                self._fail(obs, State.GEOFENCE, "geofence", from_home_m=f"{off_m:.1f}",
+                           radius_m=lim.geofence_radius_m)
+                return self._terminal(obs)
+        return None
+
+    def _s_flying(self, obs: Observation) -> Setpoint:
+        done = self._flight_checks(obs)
+        if done is not None:
+            return done
+        if obs.clearance_m < self.params.limits.guard_clearance_m:
+            self._go(obs, State.GUARD, "clearance", clearance_m=f"{obs.clearance_m:.2f}",
+                     guard_m=self.params.limits.guard_clearance_m)
+            return Setpoint.BACKAWAY
+        stale = self._stale_reason(obs)
+        if stale is not None:
+            self._unhealthy_since_s = obs.now_s
+            self._go(obs, State.BRAKING, stale, odom_age_s=f"{obs.odometry_age_s:.2f}",
+                     scan_age_s=f"{obs.scan_age_s:.2f}")
+            return Setpoint.ZERO
+        return Setpoint.PLAN
+
+    def _s_guard(self, obs: Observation) -> Setpoint:
+        done = self._flight_checks(obs)
+        if done is not None:
+            return done
+        lim = self.params.limits
+        if obs.clearance_m >= lim.guard_clearance_m + lim.guard_release_m:
+            self._go(obs, State.FLYING, "clearance_ok", clearance_m=f"{obs.clearance_m:.2f}")
+            return self._s_flying(obs)
+        if obs.scan_age_s > self.params.scan_timeout_s:
+            return Setpoint.ZERO
+        return Setpoint.BACKAWAY
+
+    def _s_braking(self, obs: Observation) -> Setpoint:
+        done = self._flight_checks(obs)
+        if done is not None:
+            return done
+        stale = self._stale_reason(obs)
+        if stale is None:
+            self._unhealthy_since_s = None
+            self._go(obs, State.FLYING, "healthy_again")
+            return self._s_flying(obs)
+        assert self._unhealthy_since_s is not None
+        if obs.now_s - self._unhealthy_since_s >= self.params.hold_after_stale_s:
+            self._go(obs, State.HOLDING, stale,
+                     unhealthy_s=f"{obs.now_s - self._unhealthy_since_s:.1f}")
+            self._request(obs, Request.HOLD)
+        return Setpoint.ZERO
+
+    def _s_holding(self, obs: Observation) -> Setpoint:
+        if self._stale_reason(obs) is None:
+            self._unhealthy_since_s = None
+            if obs.mode is Mode.OFFBOARD:
+                self._go(obs, State.FLYING, "healthy_again")
+                return self._s_flying(obs)
+            self._go(obs, State.PRESTREAM, "healthy_again", mode=obs.mode.value)
+            return Setpoint.ZERO
+        if obs.mode is not Mode.HOLD:
+            self._request(obs, Request.HOLD)
+        return Setpoint.ZERO
+
+    def _terminal(self, obs: Observation) -> Setpoint:
+        """Arrived / geofence: zero velocity while still ours (the daemon then releases)."""
+        if (
+            self.state in (State.ARRIVED, State.GEOFENCE)
+            and obs.link_alive
+            and obs.mode is Mode.OFFBOARD
+        ):
+            return Setpoint.ZERO
+        return Setpoint.NONE

@@ -1,0 +1,287 @@
+"""Supervisor state machine driven by hand-made observations and injected time."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from companion.supervisor import (
+    LimitParams,
+    Mode,
+    Observation,
+    Request,
+    Setpoint,
+    State,
+    Supervisor,
+    SupervisorParams,
+)
+
+GOAL = np.array([20.0, 0.0, -1.5])
+HOME = np.zeros(3)
+
+
+def obs(t, **kw) -> Observation:
+    base = dict(
+        now_s=t,
+        link_alive=True,
+        odometry_age_s=0.05,
+        scan_age_s=0.05,
+        mode=Mode.OFFBOARD,
+        armed=True,
+        armable=True,
+        in_air=True,
+        pos_ned_m=np.array([1.0, 0.0, -1.5]),
+        home_ned_m=HOME,
+        goal_ned_m=GOAL,
+        plan_vel_ned_m_s=np.array([1.0, 0.0, 0.0]),
+    )
+    base.update(kw)
+    return Observation(**base)
+
+
+def flying(params: SupervisorParams | None = None, t: float = 0.0) -> Supervisor:
+    """A supervisor that has reached FLYING (vehicle already airborne and offboard)."""
+    sup = Supervisor(params or SupervisorParams())
+    sup.step(obs(t))
+    d = sup.step(obs(t + 0.05))
+    assert d.state is State.FLYING
+    return sup
+
+
+def test_waits_for_link_then_data():
+    sup = Supervisor(SupervisorParams())
+    d = sup.step(obs(0.0, link_alive=False))
+    assert d.state is State.WAIT_LINK and d.setpoint is Setpoint.NONE
+    d = sup.step(obs(0.1, odometry_age_s=math.inf, scan_age_s=math.inf))
+    assert d.state is State.WAIT_DATA and d.transition.reason.startswith("reason=link_up")
+    d = sup.step(obs(0.2, scan_age_s=math.inf))
+    assert d.state is State.WAIT_DATA and d.setpoint is Setpoint.NONE
+    d = sup.step(obs(0.3))
+    assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
+
+
+def test_auto_arm_takeoff_prestream_engage_sequence():
+    p = SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0, prestream_s=1.0)
+    sup = Supervisor(p)
+    ground = dict(mode=Mode.OTHER, armed=False, in_air=False, pos_ned_m=np.zeros(3))
+    sup.step(obs(0.0, **ground))
+    d = sup.step(obs(0.1, **ground, armable=False))
+    assert d.state is State.WAIT_ARMABLE
+    d = sup.step(obs(0.2, **ground))
+    assert d.state is State.ARMING and d.requests == (Request.ARM,)
+    d = sup.step(obs(0.3, **ground))
+    assert d.requests == ()  # not re-sent before request_retry_s
+    d = sup.step(obs(1.3, **ground))
+    assert d.requests == (Request.ARM,)
+    armed = dict(ground, armed=True)
+    d = sup.step(obs(1.4, **armed))
+    assert d.state is State.TAKEOFF and d.requests == (Request.TAKEOFF,)
+    d = sup.step(obs(3.0, **dict(armed, mode=Mode.TAKEOFF, in_air=True,
+                                  pos_ned_m=np.array([0, 0, -1.0]))))
+    assert d.state is State.TAKEOFF and d.setpoint is Setpoint.NONE and d.requests == ()
+    up = dict(armed, mode=Mode.HOLD, in_air=True, pos_ned_m=np.array([0, 0, -1.9]))
+    d = sup.step(obs(4.0, **up))
+    assert d.state is State.PRESTREAM and d.setpoint is Setpoint.ZERO
+    d = sup.step(obs(4.5, **up))
+    assert d.state is State.PRESTREAM and np.all(d.vel_ned_m_s == 0)
+    d = sup.step(obs(5.0, **up))
+    assert d.state is State.ENGAGING and d.requests == (Request.ENGAGE,)
+    d = sup.step(obs(6.1, **up))
+    assert d.state is State.ENGAGING and d.requests == (Request.ENGAGE,)
+    d = sup.step(obs(6.2, **dict(up, mode=Mode.OFFBOARD)))
+    assert d.state is State.FLYING
+
+
+def test_without_auto_takeoff_waits_for_pilot_airborne():
+    sup = Supervisor(SupervisorParams(auto_arm_takeoff=False))
+    ground = dict(mode=Mode.OTHER, armed=False, in_air=False)
+    sup.step(obs(0.0, **ground))
+    d = sup.step(obs(0.1, **ground))
+    assert d.state is State.WAIT_AIRBORNE and d.requests == ()
+    d = sup.step(obs(5.0, **ground))
+    assert d.state is State.WAIT_AIRBORNE and d.requests == ()
+    d = sup.step(obs(6.0, mode=Mode.OTHER))
+    assert d.state is State.PRESTREAM
+
+
+def test_not_armable_times_out():
+    p = SupervisorParams(auto_arm_takeoff=True, armable_timeout_s=5.0)
+    sup = Supervisor(p)
+    ground = dict(mode=Mode.OTHER, armed=False, in_air=False, armable=False)
+    sup.step(obs(0.0, **ground))
+    sup.step(obs(0.1, **ground))
+    d = sup.step(obs(5.2, **ground))
+    assert d.state is State.FAILED and d.done and d.exit_reason == "not_armable"
+
+
+def test_engage_refused_times_out():
+    sup = Supervisor(SupervisorParams(engage_timeout_s=2.0, prestream_s=0.5))
+    o = dict(mode=Mode.OTHER)
+    sup.step(obs(0.0, **o))
+    sup.step(obs(0.1, **o))
+    d = sup.step(obs(0.7, **o))
+    assert d.state is State.ENGAGING
+    d = sup.step(obs(2.8, **o))
+    assert d.state is State.FAILED and d.exit_reason == "engage_refused"
+
+
+def test_pilot_takeover_stops_at_once_and_stays_stopped():
+    sup = flying()
+    d = sup.step(obs(1.0, mode=Mode.OTHER))
+    assert d.state is State.PILOT and d.setpoint is Setpoint.NONE and d.vel_ned_m_s is None
+    assert d.done and d.exit_reason == "pilot_takeover"
+    d = sup.step(obs(2.0, mode=Mode.OFFBOARD))
+    assert d.state is State.PILOT and d.setpoint is Setpoint.NONE and d.requests == ()
+
+
+def test_pilot_takeover_reengages_only_when_configured_and_handed_back():
+    sup = flying(SupervisorParams(reengage_after_pilot=True))
+    d = sup.step(obs(1.0, mode=Mode.OTHER))
+    assert d.setpoint is Setpoint.NONE and not d.done
+    for t in (1.5, 3.0, 10.0):
+        d = sup.step(obs(t, mode=Mode.OTHER))
+        assert d.setpoint is Setpoint.NONE and d.requests == ()
+    d = sup.step(obs(11.0, mode=Mode.OFFBOARD))
+    assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
+
+
+def test_stale_scan_brakes_then_holds_then_resumes():
+    sup = flying(SupervisorParams(hold_after_stale_s=2.0))
+    d = sup.step(obs(1.0, scan_age_s=0.7))
+    assert d.state is State.BRAKING and d.setpoint is Setpoint.ZERO
+    assert np.all(d.vel_ned_m_s == 0) and "stale_scan" in d.transition.reason
+    d = sup.step(obs(2.9, scan_age_s=2.6))
+    assert d.state is State.BRAKING and d.requests == ()
+    d = sup.step(obs(3.0, scan_age_s=2.7))
+    assert d.state is State.HOLDING and d.requests == (Request.HOLD,)
+    d = sup.step(obs(3.5, scan_age_s=3.2, mode=Mode.HOLD))
+    assert d.state is State.HOLDING and d.requests == ()
+    d = sup.step(obs(5.0, mode=Mode.HOLD))
+    assert d.state is State.PRESTREAM
+    d = sup.step(obs(6.0, mode=Mode.HOLD))
+    assert d.state is State.ENGAGING and d.requests == (Request.ENGAGE,)
+    d = sup.step(obs(6.3, mode=Mode.OFFBOARD))
+    assert d.state is State.FLYING
+
+
+def test_short_stale_odometry_brakes_and_resumes_without_hold():
+    sup = flying()
+    d = sup.step(obs(1.0, odometry_age_s=0.6))
+    assert d.state is State.BRAKING and "stale_odometry" in d.transition.reason
+    d = sup.step(obs(1.5))
+    assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
+
+
+def test_pilot_mode_change_while_holding_is_takeover():
+    sup = flying(SupervisorParams(hold_after_stale_s=0.0))
+    sup.step(obs(1.0, scan_age_s=1.0))
+    d = sup.step(obs(1.1, scan_age_s=1.1))
+    assert d.state is State.HOLDING
+    d = sup.step(obs(1.2, scan_age_s=1.2, mode=Mode.OTHER))
+    assert d.state is State.PILOT and d.setpoint is Setpoint.NONE
+
+
+@pytest.mark.parametrize(
+    ("fault", "reason"),
+    [("overrun", "planner_overrun"), ("exception: boom", "planner_exception"),
+     ("non-finite", "planner_non-finite")],
+)
+def test_planner_fault_brakes(fault, reason):
+    sup = flying()
+    d = sup.step(obs(1.0, planner_fault=fault))
+    assert d.state is State.BRAKING and reason in d.transition.reason
+    assert d.setpoint is Setpoint.ZERO
+    d = sup.step(obs(1.1))
+    assert d.state is State.FLYING
+
+
+def test_expired_plan_brakes():
+    sup = flying()
+    d = sup.step(obs(1.0, plan_vel_ned_m_s=None))
+    assert d.state is State.BRAKING and "no_plan" in d.transition.reason
+
+
+def test_link_loss_while_flying_is_terminal_by_default():
+    sup = flying()
+    d = sup.step(obs(1.0, link_alive=False))
+    assert d.state is State.LINK_LOST and d.done and d.setpoint is Setpoint.NONE
+    d = sup.step(obs(2.0))
+    assert d.state is State.LINK_LOST and d.setpoint is Setpoint.NONE
+
+
+def test_link_loss_reengages_when_configured():
+    sup = flying(SupervisorParams(reengage_after_link_loss=True, prestream_s=0.5))
+    d = sup.step(obs(1.0, link_alive=False))
+    assert d.state is State.WAIT_LINK and not d.done
+    d = sup.step(obs(5.0, mode=Mode.HOLD))
+    assert d.state is State.WAIT_DATA
+    d = sup.step(obs(5.05, mode=Mode.HOLD))
+    assert d.state is State.PRESTREAM and d.setpoint is Setpoint.NONE
+    d = sup.step(obs(5.6, mode=Mode.HOLD))
+    assert d.state is State.ENGAGING
+    d = sup.step(obs(5.7))
+    assert d.state is State.FLYING
+
+
+def test_arrival_is_terminal_with_zero_velocity():
+    sup = flying()
+    d = sup.step(obs(1.0, pos_ned_m=GOAL + np.array([0.3, 0.0, 0.0])))
+    assert d.state is State.ARRIVED and d.done and d.exit_reason == "reached"
+    assert d.setpoint is Setpoint.ZERO
+
+
+def test_geofence_stops():
+    p = SupervisorParams(limits=LimitParams(geofence_radius_m=10.0))
+    sup = flying(p)
+    d = sup.step(obs(1.0, pos_ned_m=np.array([10.5, 0.0, -1.5])))
+    assert d.state is State.GEOFENCE and d.exit_reason == "geofence"
+    assert d.setpoint is Setpoint.ZERO
+
+
+def test_clearance_guard_backs_away_then_releases():
+    p = SupervisorParams(limits=LimitParams(guard_clearance_m=0.5, guard_release_m=0.2,
+                                            guard_speed_m_s=0.4))
+    sup = flying(p)
+    pos = np.array([1.0, 0.0, -1.5])
+    d = sup.step(obs(1.0, clearance_m=0.3, nearest_hit_ne_m=np.array([1.3, 0.0]), pos_ned_m=pos))
+    assert d.state is State.GUARD and d.setpoint is Setpoint.BACKAWAY
+    np.testing.assert_allclose(d.vel_ned_m_s, [-0.4, 0.0, 0.0], atol=1e-12)
+    d = sup.step(obs(1.1, clearance_m=0.6, nearest_hit_ne_m=np.array([1.6, 0.0]), pos_ned_m=pos))
+    assert d.state is State.GUARD
+    d = sup.step(obs(1.2, clearance_m=0.8, pos_ned_m=pos))
+    assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
+
+
+def test_plan_setpoint_is_clamped():
+    p = SupervisorParams(limits=LimitParams(speed_max_m_s=1.0, alt_max_m=5.0))
+    sup = flying(p)
+    d = sup.step(obs(1.0, plan_vel_ned_m_s=np.array([3.0, 4.0, -2.0]),
+                     pos_ned_m=np.array([1.0, 0.0, -5.5])))
+    np.testing.assert_allclose(np.hypot(*d.vel_ned_m_s[:2]), 1.0)
+    assert d.vel_ned_m_s[2] > 0  # above the ceiling: must descend
+
+
+def test_every_transition_is_logged_at_warning(caplog):
+    sup = Supervisor(SupervisorParams())
+    with caplog.at_level("WARNING", logger="companion.supervisor.machine"):
+        sup.step(obs(0.0))
+        sup.step(obs(0.1))
+        sup.step(obs(0.2, mode=Mode.OTHER))
+    msgs = [r.getMessage() for r in caplog.records]
+    assert msgs == [
+        "supervisor from=WAIT_LINK to=WAIT_DATA reason=link_up",
+        "supervisor from=WAIT_DATA to=FLYING reason=already_offboard odom_age_s=0.05 "
+        "scan_age_s=0.05",
+        "supervisor from=FLYING to=PILOT reason=pilot_takeover mode=other",
+    ]
+
+
+def test_params_validation_names_the_field():
+    with pytest.raises(ValueError, match="prestream_s"):
+        SupervisorParams(prestream_s=0)
+    with pytest.raises(ValueError, match="on_arrival"):
+        SupervisorParams(on_arrival="crash")
+    with pytest.raises(ValueError, match="alt_min_m"):
+        LimitParams(alt_min_m=5.0, alt_max_m=4.0)
+    assert replace(SupervisorParams(), on_arrival="land").on_arrival == "land"
