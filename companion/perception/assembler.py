@@ -66,8 +66,14 @@ class ScanAssembler:
         A rejected message leaves the pending revolution untouched.
         """
         scan = scan_from_obstacle_distance(
-            time_s, distances_cm, increment_deg, increment_f, angle_offset_deg,
-            min_distance_cm, max_distance_cm, frame,
+            time_s,
+            distances_cm,
+            increment_deg,
+            increment_f,
+            angle_offset_deg,
+            min_distance_cm,
+            max_distance_cm,
+            frame,
         )
         increment = obstacle_distance_increment_deg(increment_deg, increment_f)
         bins = _arc_bins(float(angle_offset_deg), scan.ranges_m.shape[0] * increment)

@@ -84,9 +84,7 @@ def _check_limits(min_distance_cm: object, max_distance_cm: object) -> tuple[int
     if max_cm == 0:
         raise ScanRejected("max_distance_zero", "max_distance is 0: the sensor range is unknown")
     if min_cm > max_cm:
-        raise ScanRejected(
-            "min_above_max", f"min_distance {min_cm} cm > max_distance {max_cm} cm"
-        )
+        raise ScanRejected("min_above_max", f"min_distance {min_cm} cm > max_distance {max_cm} cm")
     return min_cm, max_cm
 
 

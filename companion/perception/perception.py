@@ -110,8 +110,12 @@ class Perception:
     def note_rejected(self, error: ScanRejected) -> None:
         """Count (and log) a scan message the decoder rejected, so counters live in one place."""
         self._rejected[error.reason] += 1
-        log.warning("scan rejected reason=%s count=%d: %s", error.reason,
-                    self._rejected[error.reason], error)
+        log.warning(
+            "scan rejected reason=%s count=%d: %s",
+            error.reason,
+            self._rejected[error.reason],
+            error,
+        )
 
     def add_scan(self, scan: ObstacleScan, pos_ned_m: np.ndarray, yaw_rad: float) -> bool:
         """Add a scan taken at pose (pos_ned_m (3,), yaw_rad); False (counted) if rejected.
@@ -124,12 +128,16 @@ class Perception:
             self.note_rejected(ScanRejected("pose", f"pose not finite: {pos_ned_m!r}, {yaw_rad}"))
             return False
         if self._latest is not None and scan.time_s < self._latest.time_s:
-            self.note_rejected(ScanRejected(
-                "out_of_order", f"scan time {scan.time_s} < latest {self._latest.time_s}"
-            ))
+            self.note_rejected(
+                ScanRejected(
+                    "out_of_order", f"scan time {scan.time_s} < latest {self._latest.time_s}"
+                )
+            )
             return False
         self._memory.forget_seen_through(
-            pos[:2], scan_bearings_ned_rad(scan, yaw_rad), scan.ranges_m,
+            pos[:2],
+            scan_bearings_ned_rad(scan, yaw_rad),
+            scan.ranges_m,
             self.params.see_through_margin_m,
         )
         points = scan_to_points_ne(

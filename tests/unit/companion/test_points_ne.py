@@ -13,8 +13,16 @@ POS = np.array([10.0, 20.0, -5.0])
 def _one_hit_message(element: int, distance_cm: int, frame: int) -> dict:
     d = [65535] * 72
     d[element] = distance_cm
-    return dict(time_s=0.0, distances_cm=d, increment_deg=5, increment_f=0.0,
-                angle_offset_deg=0.0, min_distance_cm=20, max_distance_cm=1200, frame=frame)
+    return dict(
+        time_s=0.0,
+        distances_cm=d,
+        increment_deg=5,
+        increment_f=0.0,
+        angle_offset_deg=0.0,
+        min_distance_cm=20,
+        max_distance_cm=1200,
+        frame=frame,
+    )
 
 
 @pytest.mark.parametrize(
@@ -37,8 +45,9 @@ def test_known_obstacle_lands_at_known_ned_point(frame, yaw_deg, expected_ne):
 def test_forward_beam_at_yaw_30_deg():
     scan = scan_from_obstacle_distance(**_one_hit_message(0, 200, 12))
     pts = scan_to_points_ne(scan, POS, math.radians(30.0))
-    np.testing.assert_allclose(pts, [[10.0 + 2.0 * math.cos(math.pi / 6),
-                                      20.0 + 2.0 * math.sin(math.pi / 6)]], atol=1e-9)
+    np.testing.assert_allclose(
+        pts, [[10.0 + 2.0 * math.cos(math.pi / 6), 20.0 + 2.0 * math.sin(math.pi / 6)]], atol=1e-9
+    )
 
 
 def test_no_points_from_inf_or_nan():

@@ -144,8 +144,10 @@ def test_malformed_obstacle_distance_rejected_with_reason(changes, reason):
     assert reason in str(info.value)
 
 
-@pytest.mark.parametrize(("orientation", "bearing_deg"), [(0, 0), (1, 45), (2, 90), (4, 180),
-                                                          (6, 270), (7, 315), (12, 180)])
+@pytest.mark.parametrize(
+    ("orientation", "bearing_deg"),
+    [(0, 0), (1, 45), (2, 90), (4, 180), (6, 270), (7, 315), (12, 180)],
+)
 def test_distance_sensor_orientations(orientation, bearing_deg):
     scan = scan_from_distance_sensor(2.0, 350, 10, 800, orientation)
     assert scan is not None and scan.frame == "body_frd"
