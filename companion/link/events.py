@@ -1,0 +1,203 @@
+"""Typed, validated, frozen events the link turns MAVLink messages into.
+
+Every event carries ``time_s``: ``time.monotonic()`` seconds on this computer (autopilot
+``time_boot_ms`` is converted in ``companion.link.timesync``). Constructors validate their
+fields and raise ValueError naming the field, so a malformed message is rejected and counted
+by the link instead of reaching the planner.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal, Union
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from companion.perception import ObstacleScan
+
+POS_LIMIT_M = 1.0e5        # local NED positions beyond 100 km are garbage, not a flight
+VEL_LIMIT_M_S = 200.0      # faster than any multicopter: garbage
+
+AutopilotKind = Literal["px4", "ardupilot", "other"]
+LandedState = Literal["undefined", "on_ground", "in_air", "takeoff", "landing"]
+
+
+def _vector3(name: str, value: object, limit: float) -> np.ndarray:
+    """A read-only (3,) float64 copy of value, or ValueError naming the field."""
+    arr = np.array(value, dtype=np.float64).reshape(-1)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have 3 components, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    if np.any(np.abs(arr) > limit):
+        raise ValueError(f"{name} must be within +-{limit:g}, got {arr.tolist()}")
+    arr.flags.writeable = False
+    return arr
+
+
+def _check_time(time_s: float) -> None:
+    if not math.isfinite(time_s):
+        raise ValueError(f"time_s must be finite, got {time_s}")
+
+
+def wrap_angle_rad(angle_rad: float) -> float:
+    """Angle wrapped into [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True, eq=False)
+class Odometry:
+    """Vehicle position, velocity and heading in local NED.
+
+    pos_ned_m: (3,) metres; vel_ned_m_s: (3,) m/s; yaw_rad: 0 = north, positive clockwise,
+    wrapped to [-pi, pi); source: the MAVLink message(s) it came from.
+    """
+
+    time_s: float
+    pos_ned_m: np.ndarray
+    vel_ned_m_s: np.ndarray
+    yaw_rad: float
+    source: Literal["local_position_ned", "odometry"]
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+        object.__setattr__(self, "pos_ned_m", _vector3("pos_ned_m", self.pos_ned_m, POS_LIMIT_M))
+        object.__setattr__(
+            self, "vel_ned_m_s", _vector3("vel_ned_m_s", self.vel_ned_m_s, VEL_LIMIT_M_S)
+        )
+        if not math.isfinite(self.yaw_rad):
+            raise ValueError(f"yaw_rad must be finite, got {self.yaw_rad}")
+        object.__setattr__(self, "yaw_rad", wrap_angle_rad(float(self.yaw_rad)))
+        if self.source not in ("local_position_ned", "odometry"):
+            raise ValueError(f"source must be local_position_ned or odometry, got {self.source!r}")
+
+
+@dataclass(frozen=True)
+class VehicleStatus:
+    """What the autopilot's HEARTBEAT says: who it is, armed, which mode.
+
+    custom_mode is the raw HEARTBEAT field; mode_name its decoded name ("OFFBOARD",
+    "AUTO.LOITER", "GUIDED", ...; "UNKNOWN(n)" when not in the table); in_offboard_mode is
+    True in PX4 OFFBOARD or ArduPilot GUIDED, the modes in which we may command velocity.
+    """
+
+    time_s: float
+    sysid: int
+    compid: int
+    autopilot: AutopilotKind
+    vehicle_type: int
+    armed: bool
+    base_mode: int
+    custom_mode: int
+    mode_name: str
+    in_offboard_mode: bool
+    system_status: int
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+        if not 1 <= self.sysid <= 255:
+            raise ValueError(f"sysid must be in [1, 255], got {self.sysid}")
+
+
+@dataclass(frozen=True)
+class LandedStateChanged:
+    """EXTENDED_SYS_STATE landed_state, decoded."""
+
+    time_s: float
+    landed_state: LandedState
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+
+
+@dataclass(frozen=True)
+class Health:
+    """SYS_STATUS digest. armable: the pre-arm check bit (None when the autopilot does not
+    report it); battery_remaining_pct: None when unknown."""
+
+    time_s: float
+    armable: bool | None
+    battery_voltage_v: float | None
+    battery_remaining_pct: int | None
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+
+
+@dataclass(frozen=True)
+class EkfStatus:
+    """ArduPilot EKF_STATUS_REPORT digest: has the EKF an absolute horizontal position."""
+
+    time_s: float
+    pos_horiz_abs: bool
+    flags: int
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+
+
+@dataclass(frozen=True)
+class HomePosition:
+    """HOME_POSITION: home altitude above mean sea level and home in local NED."""
+
+    time_s: float
+    alt_amsl_m: float
+    pos_ned_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+        if not math.isfinite(self.alt_amsl_m) or abs(self.alt_amsl_m) > 20000.0:
+            raise ValueError(f"alt_amsl_m must be finite within +-20000, got {self.alt_amsl_m}")
+        object.__setattr__(self, "pos_ned_m", _vector3("pos_ned_m", self.pos_ned_m, POS_LIMIT_M))
+
+
+@dataclass(frozen=True)
+class CommandAck:
+    """COMMAND_ACK addressed to us: command id and MAV_RESULT, with their names."""
+
+    time_s: float
+    command: int
+    command_name: str
+    result: int
+    result_name: str
+    progress: int
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+
+
+@dataclass(frozen=True)
+class StatusText:
+    """STATUSTEXT from the autopilot (pre-arm messages, failsafes)."""
+
+    time_s: float
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True)
+class LinkStatus:
+    """The link went down (no autopilot HEARTBEAT for the timeout, or the port failed) or
+    came back (first HEARTBEAT after that)."""
+
+    time_s: float
+    connected: bool
+    reason: str
+
+
+# ObstacleScan (companion.perception) is named as a string so the link imports perception
+# only where it decodes a scan.
+Event = Union[
+    Odometry,
+    VehicleStatus,
+    LandedStateChanged,
+    Health,
+    EkfStatus,
+    HomePosition,
+    CommandAck,
+    StatusText,
+    LinkStatus,
+    "ObstacleScan",
+]

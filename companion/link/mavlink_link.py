@@ -1,0 +1,596 @@
+"""The MAVLink link to the autopilot (pymavlink): our heartbeat, the trusted-sender filter,
+message-rate requests, reconnects, and decoding into typed events (companion.link.events).
+
+One object, driven by one loop: ``poll(timeout_s)`` reads whatever arrived, sends our
+HEARTBEAT when due, detects a lost link and reopens a failed port with backoff; it never
+raises for bad input, it counts it (``counters``) and logs a throttled summary.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import struct
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from companion.errors import LinkError
+from companion.link import events as ev
+from companion.link.modes import is_offboard_mode, mode_name
+from companion.link.params import LinkParams, parse_serial_url
+from companion.link.timesync import BootClock
+
+os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks the wire protocol from this
+from pymavlink import mavutil
+
+mavutil.set_dialect("ardupilotmega")
+mavlink = mavutil.mavlink
+
+log = logging.getLogger(__name__)
+
+TYPE_MASK_VELOCITY = 0x0DC7            # ignore position, acceleration, yaw, yaw rate
+TYPE_MASK_VELOCITY_YAW_RATE = 0x05C7   # ... but use the yaw rate
+ODOMETRY_PREFERRED_S = 1.0             # auto source: ODOMETRY wins if seen this recently
+STRANGER_LOG_INTERVAL_S = 5.0
+MAX_MESSAGES_PER_POLL = 2000
+SENSOR_MESSAGES = frozenset({"OBSTACLE_DISTANCE", "DISTANCE_SENSOR"})
+_AUTOPILOT_KIND = {
+    mavlink.MAV_AUTOPILOT_PX4: "px4",
+    mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot",
+}
+_LANDED = {
+    mavlink.MAV_LANDED_STATE_UNDEFINED: "undefined",
+    mavlink.MAV_LANDED_STATE_ON_GROUND: "on_ground",
+    mavlink.MAV_LANDED_STATE_IN_AIR: "in_air",
+    mavlink.MAV_LANDED_STATE_TAKEOFF: "takeoff",
+    mavlink.MAV_LANDED_STATE_LANDING: "landing",
+}
+
+
+def enum_name(enum: str, value: int) -> str:
+    """Name of a MAVLink enum value ("MAV_CMD_DO_SET_MODE") or the number as text."""
+    entry = mavlink.enums.get(enum, {}).get(value)
+    return entry.name if entry is not None else str(value)
+
+
+def _yaw_from_quaternion(w: float, x: float, y: float, z: float) -> float:
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _rotate_body_to_ned(q_wxyz: Sequence[float], v_body: np.ndarray) -> np.ndarray:
+    """v_body: (3,) FRD -> (3,) NED with the attitude quaternion (w, x, y, z)."""
+    w, x, y, z = q_wxyz
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return R @ v_body
+
+
+class MavlinkLink:
+    """pymavlink connection with the companion's identity and the trusted-autopilot filter.
+
+    Interface shared with ``FakeLink``: ``open()``, ``close()``, ``poll(timeout_s)``,
+    ``send_command_long``, ``send_velocity_ned``, ``send_statustext``, ``connected``,
+    ``autopilot_kind``, ``counters``.
+    """
+
+    def __init__(self, params: LinkParams, clock: Callable[[], float] = time.monotonic) -> None:
+        self.params = params
+        self._clock = clock
+        self._conn: mavutil.mavfile | None = None
+        self._boot = BootClock()
+        self._t0_s = clock()
+        self.counters: Counter[str] = Counter()
+        self.autopilot_sysid: int | None = params.autopilot_sysid
+        self.autopilot_compid: int | None = params.autopilot_compid
+        self.autopilot_kind: str | None = None
+        self._identified = False
+        self._connected = False
+        self._last_heartbeat_s = -math.inf
+        self._next_heartbeat_s = -math.inf
+        self._reopen_at_s: float | None = None
+        self._backoff_s = params.reconnect_min_s
+        self._attitude: tuple[float, float] | None = None   # (arrival_s, yaw_rad)
+        self._last_odometry_msg_s = -math.inf
+        self._landed: str | None = None
+        self._next_stranger_log_s = -math.inf
+        self._is_udp = False
+        self._scan_codec: tuple[Callable, Callable, type[Exception]] | None = None
+
+    # ----------------------------------------------------------------- connection
+    @property
+    def connected(self) -> bool:
+        """True while the trusted autopilot's HEARTBEAT keeps arriving."""
+        return self._connected
+
+    @property
+    def our_sysid(self) -> int:
+        if self.params.our_sysid is not None:
+            return self.params.our_sysid
+        return self.autopilot_sysid if self._identified and self.autopilot_sysid else 1
+
+    def open(self) -> None:
+        """Open the port; LinkError with the reason when it cannot be opened."""
+        try:
+            self._conn = self._make_connection()
+        except ImportError as exc:
+            raise LinkError(
+                f"cannot open {self.params.url}: serial links need pyserial "
+                f"(pip install pyserial): {exc}"
+            ) from exc
+        except OSError as exc:
+            raise LinkError(f"cannot open {self.params.url}: {exc}") from exc
+        log.info("link open url=%s our_compid=%d", self.params.url, self.params.our_compid)
+        self._next_heartbeat_s = -math.inf
+
+    def _make_connection(self) -> mavutil.mavfile:
+        serial = parse_serial_url(self.params.url)
+        kwargs = dict(
+            source_system=self.our_sysid,
+            source_component=self.params.our_compid,
+            dialect="ardupilotmega",
+            autoreconnect=False,
+            use_native=False,
+        )
+        if serial is not None:
+            device, baud = serial
+            conn = mavutil.mavserial(
+                device, baud=baud, source_system=self.our_sysid,
+                source_component=self.params.our_compid, use_native=False,
+            )
+        else:
+            conn = mavutil.mavlink_connection(self.params.url, **kwargs)
+        conn.WIRE_PROTOCOL_VERSION = "2.0"
+        conn.mav.robust_parsing = True
+        self._is_udp = isinstance(conn, mavutil.mavudp)
+        return conn
+
+    def close(self) -> None:
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            except OSError as exc:
+                log.debug("close failed: %s", exc)
+            self._conn = None
+
+    def _port_failed(self, exc: BaseException, out: list) -> None:
+        """Close a failed port, report the link lost and schedule a reopen with backoff."""
+        self.counters["port_errors"] += 1
+        now = self._clock()
+        log.warning("link port error url=%s error=%s retry_in_s=%.1f",
+                    self.params.url, exc, self._backoff_s)
+        self.close()
+        self._reopen_at_s = now + self._backoff_s
+        self._backoff_s = min(self._backoff_s * 2.0, self.params.reconnect_max_s)
+        self._set_connected(False, f"port error: {exc}", out)
+
+    def _try_reopen(self, now: float) -> None:
+        if self._reopen_at_s is None or now < self._reopen_at_s:
+            return
+        try:
+            self._conn = self._make_connection()
+        except (OSError, ImportError) as exc:
+            self.counters["reopen_failures"] += 1
+            self._reopen_at_s = now + self._backoff_s
+            log.info("reopen failed url=%s error=%s retry_in_s=%.1f",
+                     self.params.url, exc, self._backoff_s)
+            self._backoff_s = min(self._backoff_s * 2.0, self.params.reconnect_max_s)
+            return
+        self._reopen_at_s = None
+        self.counters["reopens"] += 1
+        self._next_heartbeat_s = -math.inf
+        log.warning("link port reopened url=%s", self.params.url)
+
+    def _set_connected(self, connected: bool, reason: str, out: list) -> None:
+        if connected == self._connected:
+            return
+        self._connected = connected
+        out.append(ev.LinkStatus(time_s=self._clock(), connected=connected, reason=reason))
+        log.warning("link %s reason=%s", "back" if connected else "lost", reason)
+        if connected:
+            self._backoff_s = self.params.reconnect_min_s
+            self._request_streams()
+
+    # ----------------------------------------------------------------- polling
+    def poll(self, timeout_s: float) -> list:
+        """Events that arrived within timeout_s (returns early once something arrived)."""
+        out: list = []
+        deadline = self._clock() + max(0.0, timeout_s)
+        while True:
+            now = self._clock()
+            self._housekeeping(now, out)
+            if self._conn is not None:
+                self._drain(out)
+            if out or now >= deadline:
+                return out
+            wait_s = min(deadline - now, max(0.0, self._next_heartbeat_s - now), 0.05)
+            if self._conn is None:
+                time.sleep(wait_s)
+                continue
+            try:
+                self._conn.select(wait_s)
+            except (OSError, ValueError) as exc:
+                self._port_failed(exc, out)
+
+    def _housekeeping(self, now: float, out: list) -> None:
+        if self._conn is None:
+            self._try_reopen(now)
+        if self._connected and now - self._last_heartbeat_s > self.params.link_timeout_s:
+            self._set_connected(
+                False, f"no heartbeat for {self.params.link_timeout_s:g} s", out
+            )
+        if self._conn is not None and now >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now + 1.0 / self.params.heartbeat_hz
+            self._send(
+                "heartbeat_send",
+                mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                mavlink.MAV_AUTOPILOT_INVALID,
+                0,
+                0,
+                mavlink.MAV_STATE_ACTIVE,
+            )
+
+    def _drain(self, out: list) -> None:
+        for _ in range(MAX_MESSAGES_PER_POLL):
+            conn = self._conn
+            if conn is None:
+                return
+            try:
+                msgs = self._read_datagram(conn) if self._is_udp else self._read_stream(conn)
+            except OSError as exc:
+                self._port_failed(exc, out)
+                return
+            except (mavlink.MAVError, ValueError, IndexError, TypeError, struct.error) as exc:
+                self.counters["bad_data"] += 1
+                log.debug("undecodable data: %s", exc)
+                continue
+            if msgs is None:
+                return
+            now = self._clock()
+            for msg in msgs:
+                self._handle(msg, now, out)
+
+    def _read_stream(self, conn: mavutil.mavfile) -> list | None:
+        """Serial / TCP: one parsed message, [] for a partial one, None once nothing waits."""
+        msg = conn.recv_msg()
+        if msg is not None:
+            return [msg]
+        return [] if conn.select(0.0) else None
+
+    def _read_datagram(self, conn: mavutil.mavfile) -> list | None:
+        """UDP: every message of one datagram, None once nothing waits. A MAVLink packet
+        never spans datagrams, so bytes left over from a truncated one are dropped instead of
+        swallowing the next good packets."""
+        data = conn.recv()
+        if not data:
+            return None
+        if conn.first_byte:
+            conn.auto_mavlink_version(data)
+        parser = conn.mav
+        if parser.buf_len() > 0:
+            self.counters["bad_data"] += 1
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        msgs = parser.parse_buffer(data) or []
+        for msg in msgs:
+            conn.post_message(msg)
+        return msgs
+
+    # ----------------------------------------------------------------- filtering
+    def _handle(self, msg: object, now: float, out: list) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.counters["bad_data"] += 1
+            return
+        self.counters["messages"] += 1
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        if sysid == self.our_sysid and compid == self.params.our_compid:
+            return
+        if not self._identified:
+            if mtype == "HEARTBEAT" and self._is_autopilot_heartbeat(msg, sysid, compid):
+                self._identify(msg, sysid, compid)
+            else:
+                self.counters["before_autopilot"] += 1
+                return
+        if sysid != self.autopilot_sysid or (
+            compid != self.autopilot_compid and mtype not in SENSOR_MESSAGES
+        ):
+            self._reject_stranger(mtype, sysid, compid, now)
+            return
+        handler = getattr(self, f"_on_{mtype.lower()}", None)
+        if handler is None:
+            return
+        try:
+            event = handler(msg, now)
+        except (ValueError, TypeError, OverflowError) as exc:
+            self.counters[f"rejected_{mtype.lower()}"] += 1
+            log.debug("rejected %s from %d/%d: %s", mtype, sysid, compid, exc)
+            return
+        if event is not None:
+            out.append(event)
+        if mtype == "HEARTBEAT":
+            self._last_heartbeat_s = now
+            self._set_connected(True, "heartbeat", out)
+
+    def _is_autopilot_heartbeat(self, msg: object, sysid: int, compid: int) -> bool:
+        if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+            return False
+        if self.params.autopilot_sysid is not None and sysid != self.params.autopilot_sysid:
+            return False
+        return self.params.autopilot_compid is None or compid == self.params.autopilot_compid
+
+    def _identify(self, msg: object, sysid: int, compid: int) -> None:
+        self.autopilot_sysid, self.autopilot_compid = sysid, compid
+        self.autopilot_kind = _AUTOPILOT_KIND.get(msg.autopilot, "other")
+        self._identified = True
+        if self._conn is not None:
+            self._conn.mav.srcSystem = self.our_sysid
+            self._conn.source_system = self.our_sysid
+        log.warning("autopilot found sysid=%d compid=%d kind=%s our_sysid=%d",
+                    sysid, compid, self.autopilot_kind, self.our_sysid)
+
+    def _reject_stranger(self, mtype: str, sysid: int, compid: int, now: float) -> None:
+        self.counters["rejected_stranger"] += 1
+        if now >= self._next_stranger_log_s:
+            self._next_stranger_log_s = now + STRANGER_LOG_INTERVAL_S
+            log.warning(
+                "ignoring messages from untrusted sender sysid=%d compid=%d type=%s "
+                "trusted=%s/%s rejected_total=%d",
+                sysid, compid, mtype, self.autopilot_sysid, self.autopilot_compid,
+                self.counters["rejected_stranger"],
+            )
+
+    # ----------------------------------------------------------------- decoding
+    def _on_heartbeat(self, msg: object, now: float) -> ev.VehicleStatus:
+        kind = _AUTOPILOT_KIND.get(msg.autopilot, "other")
+        return ev.VehicleStatus(
+            time_s=now,
+            sysid=msg.get_srcSystem(),
+            compid=msg.get_srcComponent(),
+            autopilot=kind,
+            vehicle_type=msg.type,
+            armed=bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
+            base_mode=msg.base_mode,
+            custom_mode=msg.custom_mode,
+            mode_name=mode_name(kind, msg.custom_mode),
+            in_offboard_mode=is_offboard_mode(kind, msg.custom_mode),
+            system_status=msg.system_status,
+        )
+
+    def _on_attitude(self, msg: object, now: float) -> None:
+        if not math.isfinite(msg.yaw):
+            raise ValueError(f"ATTITUDE yaw not finite: {msg.yaw}")
+        self._attitude = (now, msg.yaw)
+
+    def _on_local_position_ned(self, msg: object, now: float) -> ev.Odometry | None:
+        source = self.params.odometry_source
+        if source == "odometry" or (
+            source == "auto" and now - self._last_odometry_msg_s < ODOMETRY_PREFERRED_S
+        ):
+            return None
+        if self._attitude is None or now - self._attitude[0] > self.params.attitude_max_age_s:
+            self.counters["odometry_without_attitude"] += 1
+            return None
+        return ev.Odometry(
+            time_s=self._boot.from_ms(msg.time_boot_ms, now),
+            pos_ned_m=(msg.x, msg.y, msg.z),
+            vel_ned_m_s=(msg.vx, msg.vy, msg.vz),
+            yaw_rad=self._attitude[1],
+            source="local_position_ned",
+        )
+
+    def _on_odometry(self, msg: object, now: float) -> ev.Odometry | None:
+        if self.params.odometry_source == "local_position_ned":
+            return None
+        if msg.frame_id != mavlink.MAV_FRAME_LOCAL_NED:
+            raise ValueError(f"ODOMETRY frame_id {msg.frame_id} is not LOCAL_NED")
+        q = tuple(msg.q)
+        if not all(math.isfinite(c) for c in q) or abs(sum(c * c for c in q) - 1.0) > 0.1:
+            raise ValueError(f"ODOMETRY quaternion invalid: {q}")
+        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64)
+        if msg.child_frame_id in (mavlink.MAV_FRAME_BODY_FRD, mavlink.MAV_FRAME_BODY_NED):
+            vel = _rotate_body_to_ned(q, vel)
+        elif msg.child_frame_id != mavlink.MAV_FRAME_LOCAL_NED:
+            raise ValueError(f"ODOMETRY child_frame_id {msg.child_frame_id} unsupported")
+        self._last_odometry_msg_s = now
+        return ev.Odometry(
+            time_s=self._boot.from_us(msg.time_usec, now),
+            pos_ned_m=(msg.x, msg.y, msg.z),
+            vel_ned_m_s=vel,
+            yaw_rad=_yaw_from_quaternion(*q),
+            source="odometry",
+        )
+
+    def _on_extended_sys_state(self, msg: object, now: float) -> ev.LandedStateChanged | None:
+        landed = _LANDED.get(msg.landed_state)
+        if landed is None:
+            raise ValueError(f"landed_state {msg.landed_state} unknown")
+        if landed == self._landed:
+            return None
+        self._landed = landed
+        return ev.LandedStateChanged(time_s=now, landed_state=landed)
+
+    def _on_sys_status(self, msg: object, now: float) -> ev.Health:
+        prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        armable = (
+            bool(msg.onboard_control_sensors_health & prearm)
+            if msg.onboard_control_sensors_present & prearm
+            else None
+        )
+        return ev.Health(
+            time_s=now,
+            armable=armable,
+            battery_voltage_v=None if msg.voltage_battery == 0xFFFF else msg.voltage_battery / 1e3,
+            battery_remaining_pct=None if msg.battery_remaining < 0 else msg.battery_remaining,
+        )
+
+    def _on_ekf_status_report(self, msg: object, now: float) -> ev.EkfStatus:
+        return ev.EkfStatus(
+            time_s=now,
+            pos_horiz_abs=bool(msg.flags & mavlink.EKF_POS_HORIZ_ABS),
+            flags=msg.flags,
+        )
+
+    def _on_home_position(self, msg: object, now: float) -> ev.HomePosition:
+        return ev.HomePosition(
+            time_s=now, alt_amsl_m=msg.altitude / 1e3, pos_ned_m=(msg.x, msg.y, msg.z)
+        )
+
+    def _on_command_ack(self, msg: object, now: float) -> ev.CommandAck | None:
+        target_sys = getattr(msg, "target_system", 0)
+        target_comp = getattr(msg, "target_component", 0)
+        if target_sys not in (0, self.our_sysid) or target_comp not in (0, self.params.our_compid):
+            return None
+        return ev.CommandAck(
+            time_s=now,
+            command=msg.command,
+            command_name=enum_name("MAV_CMD", msg.command),
+            result=msg.result,
+            result_name=enum_name("MAV_RESULT", msg.result),
+            progress=getattr(msg, "progress", 0),
+        )
+
+    def _on_statustext(self, msg: object, now: float) -> ev.StatusText:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
+        return ev.StatusText(time_s=now, severity=msg.severity, text=text.rstrip("\x00"))
+
+    def _perception(self) -> tuple[Callable, Callable, type[Exception]]:
+        if self._scan_codec is None:
+            from companion.perception import (
+                ScanRejected,
+                scan_from_distance_sensor,
+                scan_from_obstacle_distance,
+            )
+
+            self._scan_codec = (scan_from_obstacle_distance, scan_from_distance_sensor,
+                                ScanRejected)
+        return self._scan_codec
+
+    def _on_obstacle_distance(self, msg: object, now: float) -> object:
+        from_obstacle_distance, _, rejected = self._perception()
+        try:
+            return from_obstacle_distance(
+                self._boot.from_us(msg.time_usec, now),
+                list(msg.distances),
+                msg.increment,
+                msg.increment_f,
+                msg.angle_offset,
+                msg.min_distance,
+                msg.max_distance,
+                msg.frame,
+            )
+        except rejected as exc:
+            self.counters["rejected_obstacle_distance"] += 1
+            log.debug("OBSTACLE_DISTANCE rejected: %s", exc)
+            return None
+
+    def _on_distance_sensor(self, msg: object, now: float) -> object:
+        _, from_distance_sensor, rejected = self._perception()
+        try:
+            return from_distance_sensor(
+                self._boot.from_ms(msg.time_boot_ms, now),
+                msg.current_distance,
+                msg.min_distance,
+                msg.max_distance,
+                msg.orientation,
+            )
+        except rejected as exc:
+            self.counters["rejected_distance_sensor"] += 1
+            log.debug("DISTANCE_SENSOR rejected: %s", exc)
+            return None
+
+    # ----------------------------------------------------------------- sending
+    def _send(self, method: str, *args: object) -> bool:
+        if self._conn is None:
+            self.counters["send_dropped"] += 1
+            return False
+        try:
+            getattr(self._conn.mav, method)(*args)
+        except OSError as exc:
+            self._port_failed(exc, [])
+            return False
+        self.counters["sent"] += 1
+        return True
+
+    def _request_streams(self) -> None:
+        """SET_MESSAGE_INTERVAL for what the planner needs; HOME_POSITION once."""
+        p = self.params
+        rates = {
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: p.local_position_hz,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE: p.attitude_hz,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: p.extended_sys_state_hz,
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS: p.sys_status_hz,
+        }
+        if self.autopilot_kind == "ardupilot":
+            rates[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = p.ekf_status_hz
+        for msg_id, rate_hz in rates.items():
+            if rate_hz > 0.0:
+                self.send_command_long(
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / rate_hz)
+                )
+        self.send_command_long(
+            mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)
+        )
+
+    def send_command_long(
+        self, command: int, params: Sequence[float] = (), confirmation: int = 0
+    ) -> bool:
+        """COMMAND_LONG to the trusted autopilot; params padded with zeros to 7.
+        False when it could not be sent (no port, autopilot not yet known)."""
+        if len(params) > 7:
+            raise ValueError(f"COMMAND_LONG takes at most 7 params, got {len(params)}")
+        if self.autopilot_sysid is None:
+            self.counters["send_dropped"] += 1
+            return False
+        padded = [float(v) for v in params] + [0.0] * (7 - len(params))
+        return self._send(
+            "command_long_send",
+            self.autopilot_sysid,
+            self.autopilot_compid or 0,
+            command,
+            confirmation,
+            *padded,
+        )
+
+    def send_velocity_ned(
+        self, vel_ned_m_s: Sequence[float], yaw_rate_rad_s: float | None = None
+    ) -> bool:
+        """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, velocity only (type_mask 0x0DC7) or
+        velocity + yaw rate (0x05C7). ValueError for non-finite input: nothing is sent."""
+        vel = np.asarray(vel_ned_m_s, dtype=np.float64).reshape(-1)
+        if vel.shape != (3,) or not np.all(np.isfinite(vel)):
+            raise ValueError(f"vel_ned_m_s must be 3 finite numbers, got {vel_ned_m_s!r}")
+        if yaw_rate_rad_s is not None and not math.isfinite(yaw_rate_rad_s):
+            raise ValueError(f"yaw_rate_rad_s must be finite, got {yaw_rate_rad_s}")
+        if self.autopilot_sysid is None:
+            self.counters["send_dropped"] += 1
+            return False
+        mask = TYPE_MASK_VELOCITY if yaw_rate_rad_s is None else TYPE_MASK_VELOCITY_YAW_RATE
+        time_boot_ms = int((self._clock() - self._t0_s) * 1e3) & 0xFFFFFFFF
+        return self._send(
+            "set_position_target_local_ned_send",
+            time_boot_ms,
+            self.autopilot_sysid,
+            self.autopilot_compid or 0,
+            mavlink.MAV_FRAME_LOCAL_NED,
+            mask,
+            0.0, 0.0, 0.0,
+            float(vel[0]), float(vel[1]), float(vel[2]),
+            0.0, 0.0, 0.0,
+            0.0,
+            0.0 if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
+        )
+
+    def send_statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> bool:
+        """STATUSTEXT to the ground station (truncated to the 50 bytes MAVLink carries)."""
+        data = text.encode("ascii", "replace")[:50]
+        return self._send("statustext_send", severity, data)

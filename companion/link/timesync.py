@@ -1,0 +1,50 @@
+"""Autopilot boot time -> our time.monotonic().
+
+The offset ``monotonic_now - time_boot_s`` is estimated as its smallest value seen (the
+message with the least transport delay); a jump backwards in boot time means the autopilot
+rebooted, and the estimate starts again.
+"""
+
+from __future__ import annotations
+
+import math
+
+REBOOT_JUMP_S = 1.0        # boot time going back by more than this = autopilot rebooted
+# time_usec values larger than this are UNIX time (after 2001), not time since boot.
+UNIX_TIME_MIN_US = 1.0e15
+
+
+class BootClock:
+    """Converts autopilot time since boot into local monotonic seconds."""
+
+    def __init__(self) -> None:
+        self._offset_s: float | None = None
+        self._last_boot_s = -math.inf
+
+    def reset(self) -> None:
+        self._offset_s = None
+        self._last_boot_s = -math.inf
+
+    def to_monotonic(self, time_boot_s: float, arrival_s: float) -> float:
+        """Local monotonic time of an autopilot timestamp that arrived at arrival_s.
+
+        Never later than arrival_s; non-finite or negative boot times give arrival_s.
+        """
+        if not math.isfinite(time_boot_s) or time_boot_s < 0.0:
+            return arrival_s
+        if time_boot_s < self._last_boot_s - REBOOT_JUMP_S:
+            self._offset_s = None
+        self._last_boot_s = time_boot_s
+        offset_s = arrival_s - time_boot_s
+        if self._offset_s is None or offset_s < self._offset_s:
+            self._offset_s = offset_s
+        return min(arrival_s, time_boot_s + self._offset_s)
+
+    def from_ms(self, time_boot_ms: float, arrival_s: float) -> float:
+        return self.to_monotonic(time_boot_ms * 1e-3, arrival_s)
+
+    def from_us(self, time_usec: float, arrival_s: float) -> float:
+        """time_usec is either since boot or UNIX time (then only arrival time is known)."""
+        if time_usec <= 0 or time_usec >= UNIX_TIME_MIN_US:
+            return arrival_s
+        return self.to_monotonic(time_usec * 1e-6, arrival_s)

@@ -1,0 +1,266 @@
+"""MavlinkLink against a pymavlink peer playing the autopilot over UDP loopback."""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+import pytest
+
+from companion.link import LinkParams, MavlinkLink
+from companion.link import events as ev
+from companion.link.mavlink_link import mavlink, mavutil
+from companion.link.modes import px4_custom_mode
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Peer:
+    """A pymavlink endpoint that talks to the link's udpin port."""
+
+    def __init__(self, port: int, sysid: int = 1, compid: int = 1,
+                 autopilot: int = mavlink.MAV_AUTOPILOT_PX4) -> None:
+        self.conn = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid,
+            use_native=False,
+        )
+        self.autopilot = autopilot
+        self.custom_mode = px4_custom_mode(6)
+        self.received: list = []
+
+    def heartbeat(self) -> None:
+        self.conn.mav.heartbeat_send(
+            mavlink.MAV_TYPE_QUADROTOR, self.autopilot,
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+            self.custom_mode, mavlink.MAV_STATE_ACTIVE,
+        )
+
+    def local_position(self, x: float = 1.0, vx: float = 0.5) -> None:
+        self.conn.mav.local_position_ned_send(1000, x, 2.0, -3.0, vx, 0.0, 0.0)
+
+    def attitude(self, yaw: float = 0.3) -> None:
+        self.conn.mav.attitude_send(1000, 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
+
+    def drain(self) -> None:
+        while (msg := self.conn.recv_msg()) is not None:
+            if msg.get_type() != "BAD_DATA":
+                self.received.append(msg)
+
+    def got(self, mtype: str) -> list:
+        self.drain()
+        return [m for m in self.received if m.get_type() == mtype]
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+def pump(link: MavlinkLink, seconds: float, *peers: Peer, every=None) -> list:
+    """Poll the link for `seconds`, calling every() between polls; return all events."""
+    out: list = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if every is not None:
+            every()
+        out.extend(link.poll(0.02))
+        for peer in peers:
+            peer.drain()
+    return out
+
+
+@pytest.fixture
+def port() -> int:
+    return free_udp_port()
+
+
+@pytest.fixture
+def link(port: int):
+    lk = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}", link_timeout_s=0.6))
+    lk.open()
+    yield lk
+    lk.close()
+
+
+@pytest.fixture
+def peer(port: int):
+    p = Peer(port)
+    yield p
+    p.close()
+
+
+def contact(link: MavlinkLink, peer: Peer) -> list:
+    """Heartbeats until the link reports it is connected."""
+    events: list = []
+    for _ in range(50):
+        peer.heartbeat()
+        events.extend(pump(link, 0.05, peer))
+        if link.connected:
+            return events
+    raise AssertionError("link never saw the peer's heartbeat")
+
+
+def test_our_heartbeat_identity_and_rate(link, peer):
+    peer.heartbeat()
+    pump(link, 2.4, peer, every=peer.heartbeat)
+    beats = [m for m in peer.got("HEARTBEAT") if m.get_srcComponent() == 196]
+    assert 2 <= len(beats) <= 4, len(beats)    # 1 Hz over 2.4 s
+    assert all(m.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER for m in beats)
+    assert all(m.autopilot == mavlink.MAV_AUTOPILOT_INVALID for m in beats)
+    assert beats[-1].get_srcSystem() == 1       # the vehicle's sysid once seen
+    assert link.autopilot_kind == "px4"
+
+
+def test_mavlink2_and_status_event(link, peer):
+    events = contact(link, peer)
+    status = [e for e in events if isinstance(e, ev.VehicleStatus)]
+    assert status and status[0].armed and status[0].in_offboard_mode
+    assert status[0].mode_name == "OFFBOARD"
+    assert any(isinstance(e, ev.LinkStatus) and e.connected for e in events)
+    pump(link, 1.1, peer)
+    assert peer.conn.WIRE_PROTOCOL_VERSION == "2.0"
+
+
+def test_message_intervals_requested_on_contact(link, peer):
+    contact(link, peer)
+    pump(link, 0.2, peer)
+    cmds = peer.got("COMMAND_LONG")
+    intervals = {int(c.param1): c.param2 for c in cmds
+                 if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
+    assert intervals[mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED] == pytest.approx(1e6 / 30)
+    assert mavlink.MAVLINK_MSG_ID_ATTITUDE in intervals
+    assert mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE in intervals
+    assert mavlink.MAVLINK_MSG_ID_SYS_STATUS in intervals
+    assert all(c.target_system == 1 and c.target_component == 1 for c in cmds)
+
+
+def test_odometry_from_local_position_and_attitude(link, peer):
+    contact(link, peer)
+    peer.attitude(yaw=0.3)
+    peer.local_position(x=1.0, vx=0.5)
+    odo = [e for e in pump(link, 0.3, peer) if isinstance(e, ev.Odometry)]
+    assert len(odo) == 1
+    assert odo[0].pos_ned_m.tolist() == pytest.approx([1.0, 2.0, -3.0])
+    assert odo[0].vel_ned_m_s.tolist() == pytest.approx([0.5, 0.0, 0.0])
+    assert odo[0].yaw_rad == pytest.approx(0.3)
+    assert odo[0].time_s <= time.monotonic()
+
+
+def test_odometry_message_rotates_body_velocity(link, peer):
+    contact(link, peer)
+    yaw = math.pi / 2    # facing east: body forward speed = east speed
+    q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+    peer.conn.mav.odometry_send(
+        5_000_000, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+        1.0, 2.0, -3.0, q, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, [math.nan] * 21, [math.nan] * 21,
+    )
+    odo = [e for e in pump(link, 0.3, peer) if isinstance(e, ev.Odometry)]
+    assert len(odo) == 1 and odo[0].source == "odometry"
+    assert odo[0].vel_ned_m_s.tolist() == pytest.approx([0.0, 2.0, 0.0], abs=1e-5)
+    assert odo[0].yaw_rad == pytest.approx(yaw, abs=1e-6)
+
+
+def test_nan_odometry_rejected_and_counted(link, peer):
+    contact(link, peer)
+    peer.attitude()
+    peer.conn.mav.local_position_ned_send(1000, math.nan, 0.0, -3.0, 0.0, 0.0, 0.0)
+    peer.conn.mav.local_position_ned_send(1000, 0.0, 0.0, -3.0, math.inf, 0.0, 0.0)
+    peer.conn.mav.local_position_ned_send(1000, 1e9, 0.0, -3.0, 0.0, 0.0, 0.0)
+    events = pump(link, 0.3, peer)
+    assert not [e for e in events if isinstance(e, ev.Odometry)]
+    assert link.counters["rejected_local_position_ned"] == 3
+
+
+def test_stranger_sysid_rejected_and_counted(link, peer, port):
+    contact(link, peer)
+    stranger = Peer(port, sysid=42, compid=1)
+    try:
+        peer.attitude()
+        stranger.heartbeat()
+        stranger.attitude()
+        stranger.local_position(x=99.0)
+        events = pump(link, 0.3, peer, stranger)
+    finally:
+        stranger.close()
+    assert not [e for e in events if isinstance(e, ev.Odometry)]
+    assert not [e for e in events if isinstance(e, ev.VehicleStatus) and e.sysid == 42]
+    assert link.counters["rejected_stranger"] >= 3
+    assert link.autopilot_sysid == 1
+
+
+def test_configured_sysid_ignores_other_autopilots(port):
+    lk = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}", autopilot_sysid=7))
+    lk.open()
+    first, wanted = Peer(port, sysid=3), Peer(port, sysid=7)
+    try:
+        first.heartbeat()
+        pump(lk, 0.2, first)
+        assert lk.autopilot_sysid == 7 and not lk.connected
+        wanted.heartbeat()
+        pump(lk, 0.2, wanted)
+        assert lk.connected and lk.autopilot_sysid == 7
+    finally:
+        first.close()
+        wanted.close()
+        lk.close()
+
+
+def test_garbage_and_truncated_packets_do_not_crash(link, peer, port):
+    contact(link, peer)
+    peer.attitude()
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        good = peer.conn.mav.local_position_ned_encode(1000, 4.0, 0.0, -3.0, 0.0, 0.0, 0.0)
+        packet = good.pack(peer.conn.mav)
+        for blob in (b"\x00\xff" * 40, packet[:7], packet[:-3], b"\xfd" + b"\x01" * 300,
+                     bytes(range(256))):
+            raw.sendto(blob, ("127.0.0.1", port))
+    finally:
+        raw.close()
+    pump(link, 0.1, peer)
+    odo: list = []
+    for i in range(5):    # leftovers of a truncated datagram never eat good ones
+        peer.attitude()
+        peer.local_position(x=5.0 + i)
+        odo += [e for e in pump(link, 0.05, peer) if isinstance(e, ev.Odometry)]
+    print("bad_data", link.counters["bad_data"], "odometry after garbage", len(odo))
+    assert link.counters["bad_data"] > 0
+    assert len(odo) == 5 and odo[-1].pos_ned_m[0] == pytest.approx(9.0)
+
+
+def test_link_lost_then_back_re_requests_streams(link, peer):
+    contact(link, peer)
+    pump(link, 0.1, peer)
+    n_requests = len(peer.got("COMMAND_LONG"))
+    events = pump(link, 1.0, peer)              # silence > link_timeout_s = 0.6
+    lost = [e for e in events if isinstance(e, ev.LinkStatus)]
+    assert len(lost) == 1 and not lost[0].connected and not link.connected
+    events = contact(link, peer)
+    back = [e for e in events if isinstance(e, ev.LinkStatus)]
+    assert len(back) == 1 and back[0].connected
+    pump(link, 0.2, peer)
+    assert len(peer.got("COMMAND_LONG")) >= 2 * n_requests
+
+
+def test_command_ack_and_sending(link, peer):
+    contact(link, peer)
+    link.send_velocity_ned((1.0, -2.0, 0.5))
+    link.send_velocity_ned((0.0, 0.0, 0.0), yaw_rate_rad_s=0.25)
+    link.send_statustext("scp: engaged")
+    peer.conn.mav.command_ack_send(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_DENIED,
+                                   0, 0, 1, 196)
+    events = pump(link, 0.3, peer)
+    acks = [e for e in events if isinstance(e, ev.CommandAck)]
+    assert acks and acks[0].command_name == "MAV_CMD_DO_SET_MODE"
+    assert acks[0].result_name == "MAV_RESULT_DENIED"
+    sp = peer.got("SET_POSITION_TARGET_LOCAL_NED")
+    assert [m.type_mask for m in sp] == [0x0DC7, 0x05C7]
+    assert sp[0].coordinate_frame == mavlink.MAV_FRAME_LOCAL_NED
+    assert (sp[0].vx, sp[0].vy, sp[0].vz) == pytest.approx((1.0, -2.0, 0.5))
+    assert sp[1].yaw_rate == pytest.approx(0.25)
+    assert peer.got("STATUSTEXT")[0].text == "scp: engaged"
+    with pytest.raises(ValueError, match="finite"):
+        link.send_velocity_ned((math.nan, 0.0, 0.0))
