@@ -1,0 +1,536 @@
+"""The control loop: link -> state/perception -> planner -> supervisor -> autopilot.
+
+One thread owns the link and the supervisor (:meth:`Daemon.tick`); the planner, a synchronous
+pure function, runs in one worker thread (or inline when ``planner_thread`` is False, for
+deterministic tests) so a slow step never blocks setpoint streaming. Setpoints go out at
+``setpoint_hz`` by sampling the newest plan at the current time: plan ``controls[t]`` apply
+over ``[stamp + t * dt, stamp + (t + 1) * dt)`` where ``stamp`` is the time of the odometry
+the plan started from.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import math
+import statistics
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from companion.flightlog import FlightLog
+from companion.link import events as ev
+from companion.perception import ObstacleScan, Perception, scan_to_points_ne
+from companion.perception.points import scan_bearings_ned_rad
+from companion.planner.types import PlannerState, PlanResult
+from companion.state import VehicleStateTracker
+from companion.supervisor import (
+    TERMINAL,
+    Decision,
+    Mode,
+    Observation,
+    Request,
+    Setpoint,
+    State,
+    Supervisor,
+    SystemdNotifier,
+)
+
+log = logging.getLogger(__name__)
+
+# Exit codes of `scp-companion run` (documented in its --help).
+EXIT_CODES: dict[str, int] = {
+    "reached": 0,
+    "error": 1,
+    "usage": 2,
+    "timeout": 3,
+    "pilot_takeover": 4,
+    "link_lost": 5,
+    "geofence": 6,
+    "not_armable": 7,
+    "arm_refused": 7,
+    "disarmed_during_takeoff": 7,
+    "takeoff_timeout": 7,
+    "engage_refused": 7,
+    "interrupted": 8,
+}
+
+
+def exit_code(reason: str | None) -> int:
+    """Process exit code for an end-of-flight reason (1 for anything unknown)."""
+    return EXIT_CODES.get(reason or "error", 1)
+
+
+_HOLD_MODES = frozenset({"AUTO.LOITER", "LOITER", "BRAKE", "POSHOLD"})
+_LAND_MODES = frozenset({"AUTO.LAND", "LAND"})
+_TAKEOFF_MODES = frozenset({"AUTO.TAKEOFF"})
+
+
+def classify_mode(status: ev.VehicleStatus | None) -> Mode:
+    """What the autopilot's mode means to the supervisor (ours, hold, land, pilot's)."""
+    if status is None:
+        return Mode.UNKNOWN
+    if status.in_offboard_mode:
+        return Mode.OFFBOARD
+    if status.mode_name in _HOLD_MODES:
+        return Mode.HOLD
+    if status.mode_name in _LAND_MODES:
+        return Mode.LAND
+    if status.mode_name in _TAKEOFF_MODES:
+        return Mode.TAKEOFF
+    return Mode.OTHER
+
+
+class Autopilot(Protocol):
+    """What the daemon needs from an autopilot adapter (companion.autopilot)."""
+
+    def request(self, req: Request, takeoff_alt_m: float) -> None: ...
+    def send_velocity(self, vel_ned_m_s: np.ndarray, yaw_rate_rad_s: float | None) -> None: ...
+    def release(self, land: bool) -> None: ...
+
+
+class Planner(Protocol):
+    def plan(self, state: PlannerState, goal_ned_m: np.ndarray, distances: Any) -> PlanResult: ...
+    def shift(self, elapsed_s: float) -> None: ...
+
+
+@dataclass(frozen=True)
+class DaemonParams:
+    """Loop rates and logging (Hz, seconds)."""
+
+    setpoint_hz: float = 20.0
+    planner_hz: float = 10.0
+    planner_max_step_s: float = 0.5
+    face_travel: bool = False  # yaw rate so the nose points along the velocity
+    yaw_gain_1_s: float = 1.5
+    yaw_rate_max_rad_s: float = 1.0
+    guard_window_s: float = 0.3  # raw hits this recent count for the clearance guard
+    status_interval_s: float = 1.0
+    scan_log_interval_s: float = 0.5
+    odometry_log_interval_s: float = 0.1
+    planner_thread: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("setpoint_hz", "planner_hz", "planner_max_step_s", "yaw_gain_1_s",
+                     "yaw_rate_max_rad_s", "guard_window_s", "status_interval_s",
+                     "scan_log_interval_s", "odometry_log_interval_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+@dataclass
+class _PlanJob:
+    future: concurrent.futures.Future | None
+    started_s: float
+    stamp_s: float
+    result: tuple[PlanResult | None, float, str | None] | None = None
+
+
+def sample_plan(plan: PlanResult, stamp_s: float, now_s: float) -> np.ndarray | None:
+    """controls[t] for now_s in [stamp + t dt, stamp + (t + 1) dt); None once the plan ran out."""
+    t = math.floor((now_s - stamp_s) / plan.dt_s)
+    controls = plan.controls_ned_m_s  # (T, 3)
+    if t >= controls.shape[0]:
+        return None
+    return np.array(controls[max(t, 0)], dtype=float)
+
+
+def _wrap(angle_rad: float) -> float:
+    return (angle_rad + math.pi) % (2 * math.pi) - math.pi
+
+
+class Daemon:
+    """Wires link, adapter, perception, planner and supervisor; one ``tick`` per setpoint."""
+
+    def __init__(
+        self,
+        link: Any,
+        autopilot: Autopilot,
+        planner: Planner,
+        perception: Perception,
+        supervisor: Supervisor,
+        goal_ned_m: np.ndarray | None,
+        params: DaemonParams,
+        flightlog: FlightLog | None = None,
+        notifier: SystemdNotifier | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        on_status: Callable[[str], None] | None = None,
+        goal_relative: bool = False,
+    ) -> None:
+        self.link = link
+        self.autopilot = autopilot
+        self.planner = planner
+        self.perception = perception
+        self.supervisor = supervisor
+        self.params = params
+        self.flightlog = flightlog
+        self.notifier = notifier or SystemdNotifier(socket_path="")
+        self.clock = clock
+        self.on_status = on_status
+        self.state = VehicleStateTracker()
+        self._goal_input = None if goal_ned_m is None else np.asarray(goal_ned_m, dtype=float)
+        self._goal_relative = goal_relative
+        self.goal_ned_m: np.ndarray | None = None if goal_relative else self._goal_input
+        self.home_ned_m: np.ndarray | None = None
+        self._perception_lock = threading.Lock()
+        self._executor = (
+            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="planner")
+            if params.planner_thread else None
+        )
+        self._job: _PlanJob | None = None
+        self._plan: PlanResult | None = None
+        self._plan_stamp_s = 0.0
+        self._next_plan_s = -math.inf
+        self._planner_fault: str | None = None
+        self._scan_age_ref_s: float | None = None
+        self._recent_hits: deque[tuple[float, np.ndarray]] = deque()  # (time, (2,) hit NE)
+        self._last_status_s = -math.inf
+        self.decision: Decision | None = None
+        self.counters: dict[str, int] = {}
+        # summary accumulators
+        self._plan_done_s: list[float] = []
+        self._plan_step_s: list[float] = []
+        self._flying_since_s: float | None = None
+        self._flight_end_s: float | None = None
+        self._path_length_m = 0.0
+        self._last_path_pos: np.ndarray | None = None
+        self._min_clearance_m = math.inf
+        self.setpoints_sent = 0
+        self.last_setpoint_s: float | None = None
+        self._released = False
+
+    # ---------------------------------------------------------------- events
+    def _count(self, key: str) -> None:
+        self.counters[key] = self.counters.get(key, 0) + 1
+
+    def handle_event(self, event: object) -> None:
+        """Route one link event to the state tracker or perception."""
+        if isinstance(event, ObstacleScan):
+            self._on_scan(event)
+            return
+        if isinstance(event, ev.Odometry):
+            self._on_odometry(event)
+        elif isinstance(event, ev.StatusText):
+            log.info("autopilot says severity=%d text=%s", event.severity, event.text)
+        elif isinstance(event, ev.CommandAck):
+            level = logging.INFO if event.result == 0 else logging.WARNING
+            log.log(level, "command ack command=%s result=%s", event.command_name,
+                    event.result_name)
+        self.state.update(event)
+
+    def _on_odometry(self, odom: ev.Odometry) -> None:
+        self.state.update(odom)
+        pos = np.asarray(odom.pos_ned_m)
+        if self.home_ned_m is None:
+            self.home_ned_m = pos.copy()
+            if self._goal_relative and self._goal_input is not None:
+                # goal north/east relative to the start, altitude absolute (down = -alt)
+                self.goal_ned_m = np.array(
+                    [pos[0] + self._goal_input[0], pos[1] + self._goal_input[1],
+                     self._goal_input[2]]
+                )
+            log.info("home set pos_ned_m=%s goal_ned_m=%s", np.round(pos, 2).tolist(),
+                     None if self.goal_ned_m is None else np.round(self.goal_ned_m, 2).tolist())
+        if self._flying_since_s is not None and self._flight_end_s is None:
+            if self._last_path_pos is not None:
+                self._path_length_m += float(np.linalg.norm(pos - self._last_path_pos))
+            self._last_path_pos = pos.copy()
+        if self.flightlog is not None:
+            self.flightlog.write("odometry", odom.time_s, pos_ned_m=pos,
+                                 vel_ned_m_s=odom.vel_ned_m_s, yaw_rad=odom.yaw_rad)
+
+    def _on_scan(self, scan: ObstacleScan) -> None:
+        pose = self.state.pose_at(scan.time_s)
+        if pose is None:
+            self._count("scan_without_pose")
+            return
+        with self._perception_lock:
+            accepted = self.perception.add_scan(scan, pose.pos_ned_m, pose.yaw_rad)
+        if not accepted:
+            return
+        self._scan_age_ref_s = scan.time_s
+        hits = np.isfinite(scan.ranges_m)
+        if hits.any():
+            i = int(np.argmin(np.where(hits, scan.ranges_m, np.inf)))
+            bearing = float(scan_bearings_ned_rad(scan, pose.yaw_rad)[i])
+            r = float(scan.ranges_m[i])
+            hit = pose.pos_ned_m[:2] + r * np.array([math.cos(bearing), math.sin(bearing)])
+            self._recent_hits.append((scan.time_s, hit))
+            if self._flying_since_s is not None and self._flight_end_s is None:
+                self._min_clearance_m = min(self._min_clearance_m, r)
+        if self.flightlog is not None and hits.any():
+            points = scan_to_points_ne(scan, pose.pos_ned_m, pose.yaw_rad)  # (P, 2)
+            self.flightlog.write("scan", scan.time_s, points_ne_m=np.round(points, 3))
+
+    # ---------------------------------------------------------------- planner
+    def _planner_input(self, now_s: float) -> tuple[PlannerState, float] | None:
+        odom = self.state.odometry
+        if odom is None or self.goal_ned_m is None:
+            return None
+        return PlannerState(odom.pos_ned_m, odom.vel_ned_m_s), odom.time_s
+
+    def _run_planner(self, state: PlannerState, stamp_s: float, now_s: float):
+        """One planner step (worker thread): field, shift, plan. Never raises."""
+        started = time.perf_counter()
+        try:
+            with self._perception_lock:
+                field = self.perception.field(state.pos_ned_m[:2], now_s)
+            if self._plan is not None:
+                self.planner.shift(max(0.0, stamp_s - self._plan_stamp_s))
+            plan = self.planner.plan(state, self.goal_ned_m, field)
+        except Exception as exc:  # any planner failure goes to the supervisor, never up
+            return None, time.perf_counter() - started, f"exception: {type(exc).__name__}: {exc}"
+        step_s = time.perf_counter() - started
+        if not np.all(np.isfinite(plan.controls_ned_m_s)) or not math.isfinite(plan.dt_s):
+            return None, step_s, "non-finite"
+        return plan, step_s, None
+
+    def _service_planner(self, now_s: float, want_plan: bool) -> None:
+        p = self.params
+        job = self._job
+        if job is not None:
+            if job.future is not None and job.future.done():
+                job.result = job.future.result()
+            if job.result is not None:
+                self._job = None
+                self._finish_plan(job, now_s)
+            elif now_s - job.started_s > p.planner_max_step_s and self._planner_fault is None:
+                self._planner_fault = "overrun"
+                log.warning("planner overrun running_s=%.3f max_s=%.3f",
+                            now_s - job.started_s, p.planner_max_step_s)
+        if not want_plan or self._job is not None or now_s < self._next_plan_s:
+            return
+        inp = self._planner_input(now_s)
+        if inp is None:
+            return
+        state, stamp_s = inp
+        self._next_plan_s = max(self._next_plan_s + 1.0 / p.planner_hz, now_s)
+        if self._executor is None:
+            job = _PlanJob(None, now_s, stamp_s, self._run_planner(state, stamp_s, now_s))
+            self._finish_plan(job, now_s)
+        else:
+            fut = self._executor.submit(self._run_planner, state, stamp_s, now_s)
+            self._job = _PlanJob(fut, now_s, stamp_s)
+
+    def _finish_plan(self, job: _PlanJob, now_s: float) -> None:
+        assert job.result is not None
+        plan, step_s, fault = job.result
+        self._plan_step_s.append(step_s)
+        if fault is None and step_s > self.params.planner_max_step_s:
+            fault = "overrun"
+        if fault is not None:
+            if fault != self._planner_fault:
+                log.warning("planner fault=%s step_s=%.3f", fault, step_s)
+            self._planner_fault = fault
+            self._count("planner_" + fault.split(":")[0].replace(" ", "_"))
+            return
+        self._planner_fault = None
+        self._plan = plan
+        self._plan_stamp_s = job.stamp_s
+        self._plan_done_s.append(now_s)
+        if self.flightlog is not None:
+            self.flightlog.write(
+                "plan", now_s, step_s=round(step_s, 5), stamp_s=job.stamp_s,
+                best_cost=float(np.min(plan.sample_costs)) if plan.sample_costs.size else None,
+                collision_free_share=plan.collision_free_share,
+                first_control=plan.controls_ned_m_s[0],
+                path_ned_m=plan.path_ned_m[:: max(1, len(plan.path_ned_m) // 15)],
+            )
+
+    # ---------------------------------------------------------------- one tick
+    def _clearance(self, now_s: float, pos: np.ndarray | None) -> tuple[float, np.ndarray | None]:
+        while self._recent_hits and now_s - self._recent_hits[0][0] > self.params.guard_window_s:
+            self._recent_hits.popleft()
+        if pos is None or not self._recent_hits:
+            return math.inf, None
+        hits = np.array([h for _, h in self._recent_hits])  # (H, 2)
+        d = np.linalg.norm(hits - pos[:2], axis=1)
+        i = int(np.argmin(d))
+        return float(d[i]), hits[i]
+
+    def observe(self, now_s: float) -> Observation:
+        """The supervisor's view of the world right now."""
+        odom = self.state.odometry
+        pos = None if odom is None else np.asarray(odom.pos_ned_m)
+        plan_vel = None
+        if self._plan is not None:
+            plan_vel = sample_plan(self._plan, self._plan_stamp_s, now_s)
+        clearance, nearest = self._clearance(now_s, pos)
+        scan_age = math.inf if self._scan_age_ref_s is None else max(
+            0.0, now_s - self._scan_age_ref_s)
+        return Observation(
+            now_s=now_s,
+            link_alive=bool(self.link.connected),
+            odometry_age_s=self.state.odometry_age_s(now_s),
+            scan_age_s=scan_age,
+            mode=classify_mode(self.state.status),
+            armed=self.state.armed,
+            armable=bool(self.state.armable) and self.state.ekf_pos_ok is not False,
+            in_air=self.state.in_air(),
+            pos_ned_m=pos,
+            home_ned_m=self.home_ned_m,
+            goal_ned_m=self.goal_ned_m,
+            plan_vel_ned_m_s=plan_vel,
+            planner_fault=self._planner_fault,
+            clearance_m=clearance,
+            nearest_hit_ne_m=nearest,
+        )
+
+    def tick(self, now_s: float) -> Decision:
+        """Read events, plan if due, decide and send one setpoint (or none)."""
+        for event in self.link.poll(0.0):
+            self.handle_event(event)
+        self._service_planner(now_s, want_plan=self.supervisor.state not in TERMINAL)
+        obs = self.observe(now_s)
+        decision = self.supervisor.step(obs)
+        self.decision = decision
+        self._act(decision, obs, now_s)
+        self.notifier.watchdog(now_s)
+        self._status_line(decision, obs, now_s)
+        return decision
+
+    def _act(self, d: Decision, obs: Observation, now_s: float) -> None:
+        if d.transition is not None:
+            text = f"SCP {d.transition.to_state.value} {d.transition.reason.split()[0][7:]}"
+            self.link.send_statustext(text)
+            self.notifier.status(d.transition.text())
+            if self.flightlog is not None:
+                self.flightlog.write("state", now_s, from_state=d.transition.from_state.value,
+                                     to_state=d.transition.to_state.value,
+                                     reason=d.transition.reason)
+            if d.state is State.FLYING and self._flying_since_s is None:
+                self._flying_since_s = now_s
+                self._last_path_pos = obs.pos_ned_m
+            if d.done and self._flight_end_s is None:
+                self._flight_end_s = now_s
+        for req in d.requests:
+            self.autopilot.request(req, self.supervisor.params.takeoff_alt_m)
+        if d.setpoint is Setpoint.NONE or d.vel_ned_m_s is None:
+            return
+        yaw_rate = self._yaw_rate(d.vel_ned_m_s) if self.params.face_travel else None
+        self.autopilot.send_velocity(d.vel_ned_m_s, yaw_rate)
+        self.setpoints_sent += 1
+        self.last_setpoint_s = now_s
+        if self.flightlog is not None:
+            self.flightlog.write("setpoint", now_s, source=d.setpoint.value,
+                                 vel_ned_m_s=np.round(d.vel_ned_m_s, 4), state=d.state.value)
+
+    def _yaw_rate(self, vel_ned_m_s: np.ndarray) -> float:
+        odom = self.state.odometry
+        if odom is None or float(np.hypot(vel_ned_m_s[0], vel_ned_m_s[1])) < 0.2:
+            return 0.0
+        err = _wrap(math.atan2(vel_ned_m_s[1], vel_ned_m_s[0]) - odom.yaw_rad)
+        lim = self.params.yaw_rate_max_rad_s
+        return float(np.clip(self.params.yaw_gain_1_s * err, -lim, lim))
+
+    def _status_line(self, d: Decision, obs: Observation, now_s: float) -> None:
+        if now_s - self._last_status_s < self.params.status_interval_s:
+            return
+        self._last_status_s = now_s
+        dist = (math.nan if obs.pos_ned_m is None or obs.goal_ned_m is None
+                else float(np.linalg.norm(obs.goal_ned_m - obs.pos_ned_m)))
+        speed = (math.nan if self.state.odometry is None
+                 else float(np.linalg.norm(self.state.odometry.vel_ned_m_s)))
+        text = (f"state={d.state.value} goal_dist_m={dist:.1f} speed_m_s={speed:.2f} "
+                f"planner_hz={self.planner_hz(now_s):.1f} mode={self.state.mode_name}")
+        if self.on_status is not None:
+            self.on_status(text)
+        self.notifier.status(text)
+
+    def planner_hz(self, now_s: float, window_s: float = 2.0) -> float:
+        """Completed planner steps per second over the last window_s."""
+        recent = [t for t in self._plan_done_s[-100:] if now_s - t <= window_s]
+        return len(recent) / window_s
+
+    # ---------------------------------------------------------------- run / exit
+    def run(self, timeout_s: float | None = None, stop: threading.Event | None = None) -> str:
+        """Tick at setpoint_hz until the supervisor is done, timeout or stop; returns reason."""
+        period = 1.0 / self.params.setpoint_hz
+        start = self.clock()
+        next_tick = start
+        self.notifier.ready("waiting for autopilot")
+        reason: str | None = None
+        while True:
+            now = self.clock()
+            if stop is not None and stop.is_set():
+                reason = "interrupted"
+                break
+            if timeout_s is not None and now - start > timeout_s:
+                reason = "timeout"
+                log.warning("daemon timeout timeout_s=%.1f state=%s", timeout_s,
+                            self.supervisor.state.value)
+                break
+            if now >= next_tick:
+                d = self.tick(now)
+                next_tick = max(next_tick + period, now + 0.2 * period)
+                if d.done:
+                    reason = d.exit_reason or "error"
+                    break
+            else:
+                for event in self.link.poll(min(next_tick - now, period)):
+                    self.handle_event(event)
+        return reason
+
+    def shutdown(self, reason: str) -> None:
+        """Leave safely: zero velocity and release offboard, unless the pilot has control."""
+        if self._flight_end_s is None:
+            self._flight_end_s = self.clock()
+        self.notifier.stopping()
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+        if self._released:
+            return
+        self._released = True
+        state = self.supervisor.state
+        ours = self.state.in_offboard_mode and state is not State.PILOT
+        if state is State.PILOT or not self.link.connected:
+            log.warning("exit without release reason=%s state=%s", reason, state.value)
+            return
+        if ours:
+            land = reason == "reached" and self.supervisor.params.on_arrival == "land"
+            log.warning("exit release reason=%s land=%s", reason, land)
+            self.autopilot.send_velocity(np.zeros(3), None)
+            self.autopilot.release(land)
+        self.link.send_statustext(f"SCP exit {reason}")
+        if self.flightlog is not None:
+            self.flightlog.write("state", self.clock(), from_state=state.value, to_state="EXIT",
+                                 reason=f"reason={reason}")
+
+    def summary(self, reason: str) -> dict[str, Any]:
+        """The one-line JSON summary of the flight."""
+        end = self._flight_end_s if self._flight_end_s is not None else self.clock()
+        flight_s = 0.0 if self._flying_since_s is None else max(0.0, end - self._flying_since_s)
+        intervals = np.diff(self._plan_done_s)
+        hz = float(1.0 / statistics.median(intervals)) if len(intervals) else None
+        return {
+            "reached": reason == "reached",
+            "reason": reason,
+            "exit_code": exit_code(reason),
+            "flight_time_s": round(flight_s, 3),
+            "path_length_m": round(self._path_length_m, 3),
+            "avg_speed_mps": round(self._path_length_m / flight_s, 3) if flight_s > 0 else 0.0,
+            "min_clearance_m": (round(self._min_clearance_m, 3)
+                                if math.isfinite(self._min_clearance_m) else None),
+            "planner_hz_median": round(hz, 2) if hz is not None else None,
+            "planner_step_ms_median": (round(1e3 * statistics.median(self._plan_step_s), 2)
+                                       if self._plan_step_s else None),
+            "setpoints_sent": self.setpoints_sent,
+            "rejected": self.rejected_counts(),
+        }
+
+    def rejected_counts(self) -> dict[str, int]:
+        """Malformed or untrusted input, by reason (link counters + perception + ours)."""
+        out: dict[str, int] = {}
+        for key, n in dict(getattr(self.link, "counters", {})).items():
+            if key.startswith(("rejected", "bad_data", "before_autopilot")) and n:
+                out[key] = int(n)
+        for key, n in self.perception.rejected_counts.items():
+            out[f"scan_{key}"] = n
+        out.update({k: v for k, v in self.counters.items() if k == "scan_without_pose"})
+        return out

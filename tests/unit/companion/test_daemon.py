@@ -1,0 +1,218 @@
+"""The daemon's control loop against FakeLink, with a kinematic vehicle and injected time.
+
+The vehicle follows the last velocity setpoint exactly; scans are cast from one cylinder with
+sim_bridge's exact LiDAR (tests may import the simulator; companion never does).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.daemon import Daemon, DaemonParams, classify_mode, exit_code, sample_plan
+from companion.flightlog import FlightLog, read_flight_log
+from companion.link import events as ev
+from companion.link.fake import FakeLink
+from companion.link.modes import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LOITER, px4_custom_mode
+from companion.perception import ObstacleScan, Perception
+from companion.planner import PlannerConfig, PlanResult, make_planner
+from companion.supervisor import Mode, Request, Setpoint, State, Supervisor, SupervisorParams
+from sim_bridge.lidar import LidarParams, cast_scan
+
+CYL = np.array([[4.0, 0.6, 0.5]])
+LIDAR = LidarParams(beams=72, range_max_m=10.0)
+GOAL = np.array([8.0, 0.0, -1.5])
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class RecordingAutopilot:
+    """Test double of an adapter: records requests, forwards velocities to the FakeLink."""
+
+    def __init__(self, link: FakeLink) -> None:
+        self.link = link
+        self.requests: list[Request] = []
+        self.released: list[bool] = []
+
+    def request(self, req: Request, takeoff_alt_m: float) -> None:
+        self.requests.append(req)
+
+    def send_velocity(self, vel_ned_m_s, yaw_rate_rad_s):
+        self.link.send_velocity_ned(vel_ned_m_s, yaw_rate_rad_s)
+
+    def release(self, land: bool) -> None:
+        self.released.append(land)
+
+
+def status(t, offboard=True, hold=False):
+    main, sub = (PX4_MAIN_OFFBOARD, 0) if offboard else (
+        (PX4_MAIN_AUTO, PX4_SUB_LOITER) if hold else (3, 0))
+    names = {PX4_MAIN_OFFBOARD: "OFFBOARD", PX4_MAIN_AUTO: "AUTO.LOITER", 3: "POSCTL"}
+    return ev.VehicleStatus(t, 1, 1, "px4", 2, True, 1 | 128, px4_custom_mode(main, sub),
+                            names[main], offboard, 4)
+
+
+class Rig:
+    """Daemon + fake link + kinematic vehicle, advanced in fixed ticks."""
+
+    def __init__(self, params: SupervisorParams | None = None, planner=None, tmp_path=None):
+        self.clock = Clock()
+        self.link = FakeLink("px4", clock=self.clock)
+        self.ap = RecordingAutopilot(self.link)
+        self.pos = np.array([0.0, 0.0, -1.5])
+        self.vel = np.zeros(3)
+        self.offboard = True
+        self.scans_on = True
+        self.log_path = None if tmp_path is None else tmp_path / "flight.jsonl"
+        cfg = PlannerConfig(kind="scp").with_changes(
+            mppi={"num_samples": 30}, dynamics={"horizon_steps": 60, "dt_s": 0.05})
+        self.daemon = Daemon(
+            self.link, self.ap,
+            planner or make_planner(cfg, np.random.default_rng(3)),
+            Perception(), Supervisor(params or SupervisorParams()), GOAL,
+            DaemonParams(planner_thread=False, planner_hz=10.0),
+            flightlog=None if self.log_path is None else FlightLog(self.log_path, 100.0),
+            clock=self.clock,
+        )
+        self.link.inject(ev.LinkStatus(self.clock.t, True, "heartbeat"),
+                         ev.LandedStateChanged(self.clock.t, "in_air"))
+
+    def step(self, dt=0.05):
+        t = self.clock.t
+        sent = self.link.velocities()
+        if sent and sent[-1].time_s >= t - 0.3:
+            self.vel = np.array(sent[-1].fields["vel_ned_m_s"])
+        self.pos = self.pos + self.vel * dt
+        self.link.inject(status(t, self.offboard),
+                         ev.Odometry(t, self.pos, self.vel, 0.0, "odometry"))
+        if self.scans_on:
+            s = cast_scan(CYL, self.pos[:2], 0.0, LIDAR)
+            self.link.inject(ObstacleScan(t, s.bearings_frd_rad, s.ranges_m, "body_frd",
+                                          LIDAR.range_min_m, LIDAR.range_max_m))
+        d = self.daemon.tick(t)
+        self.clock.t += dt
+        return d
+
+    def run_until(self, cond, max_s=30.0):
+        d = None
+        for _ in range(int(max_s / 0.05)):
+            d = self.step()
+            if cond(d):
+                return d
+        raise AssertionError(f"condition not reached; state={d.state if d else None}")
+
+
+def test_flies_to_goal_around_obstacle(tmp_path):
+    rig = Rig(tmp_path=tmp_path)
+    d = rig.run_until(lambda d: d.done, max_s=25.0)
+    assert d.state is State.ARRIVED and d.exit_reason == "reached"
+    rig.daemon.shutdown("reached")
+    assert rig.ap.released == [False]
+    last = rig.link.velocities()[-1].fields["vel_ned_m_s"]
+    assert last == (0.0, 0.0, 0.0)
+    s = rig.daemon.summary("reached")
+    assert s["reached"] and s["exit_code"] == 0 and s["path_length_m"] > 7.5
+    assert 0.0 < s["min_clearance_m"] < 5.0 and s["planner_hz_median"] > 5
+    rig.daemon.flightlog.close()
+    kinds = {r["kind"] for r in read_flight_log(rig.log_path)}
+    assert {"state", "setpoint", "odometry", "scan", "plan"} <= kinds
+
+
+def test_every_setpoint_respects_the_speed_clamp():
+    rig = Rig(SupervisorParams())
+    rig.run_until(lambda d: d.done, max_s=25.0)
+    speeds = [math.hypot(*m.fields["vel_ned_m_s"][:2]) for m in rig.link.velocities()]
+    assert max(speeds) <= rig.daemon.supervisor.params.limits.speed_max_m_s + 1e-9
+
+
+def test_pilot_takeover_stops_setpoints_within_one_tick():
+    rig = Rig()
+    rig.run_until(lambda d: d.state is State.FLYING and d.setpoint is Setpoint.PLAN)
+    for _ in range(10):
+        rig.step()
+    n_before = len(rig.link.velocities())
+    rig.offboard = False
+    d = rig.step()
+    assert d.state is State.PILOT and d.done
+    assert len(rig.link.velocities()) == n_before
+    rig.daemon.shutdown("pilot_takeover")
+    for _ in range(10):
+        rig.step()
+    assert len(rig.link.velocities()) == n_before and rig.ap.released == []
+
+
+def test_scan_dropout_brakes_then_resumes():
+    rig = Rig(SupervisorParams(hold_after_stale_s=5.0))
+    rig.run_until(lambda d: d.state is State.FLYING and d.setpoint is Setpoint.PLAN)
+    for _ in range(10):
+        rig.step()
+    rig.scans_on = False
+    d = rig.run_until(lambda d: d.state is State.BRAKING, max_s=1.0)
+    assert d.setpoint is Setpoint.ZERO
+    assert rig.link.velocities()[-1].fields["vel_ned_m_s"] == (0.0, 0.0, 0.0)
+    texts = [m.fields["text"] for m in rig.link.sent if m.kind == "statustext"]
+    assert any("BRAKING" in t for t in texts)
+    rig.scans_on = True
+    d = rig.run_until(lambda d: d.state is State.FLYING, max_s=1.0)
+    d = rig.run_until(lambda d: d.done, max_s=25.0)
+    assert d.exit_reason == "reached"
+
+
+class ExplodingPlanner:
+    def __init__(self, inner, fail_from: int, fail_to: int, nan: bool = False):
+        self.inner, self.calls, self.fail_from, self.fail_to, self.nan = inner, 0, fail_from, \
+            fail_to, nan
+
+    def shift(self, elapsed_s):
+        self.inner.shift(elapsed_s)
+
+    def plan(self, state, goal, field):
+        self.calls += 1
+        res = self.inner.plan(state, goal, field)
+        if self.fail_from <= self.calls < self.fail_to:
+            if self.nan:
+                return PlanResult(res.controls_ned_m_s * np.nan, res.dt_s, res.path_ned_m,
+                                  res.samples_path_ned_m, res.sample_costs,
+                                  res.collision_free_share)
+            raise FloatingPointError("boom")
+        return res
+
+
+@pytest.mark.parametrize("nan", [False, True])
+def test_planner_failure_brakes(nan):
+    cfg = PlannerConfig(kind="scp").with_changes(mppi={"num_samples": 20},
+                                                 dynamics={"horizon_steps": 40})
+    planner = ExplodingPlanner(make_planner(cfg, np.random.default_rng(0)), 8, 12, nan=nan)
+    rig = Rig(planner=planner)
+    d = rig.run_until(lambda d: d.state is State.BRAKING, max_s=5.0)
+    assert ("non-finite" if nan else "exception") in d.transition.reason
+    assert rig.link.velocities()[-1].fields["vel_ned_m_s"] == (0.0, 0.0, 0.0)
+    rig.run_until(lambda d: d.state is State.FLYING, max_s=2.0)
+
+
+def test_stale_odometry_then_hold_request():
+    rig = Rig(SupervisorParams(hold_after_stale_s=0.5))
+    rig.run_until(lambda d: d.state is State.FLYING)
+    rig.link.inject = lambda *e: FakeLink.inject(
+        rig.link, *[x for x in e if not isinstance(x, ev.Odometry)])
+    d = rig.run_until(lambda d: d.state is State.HOLDING, max_s=2.0)
+    assert Request.HOLD in rig.ap.requests and d.setpoint is Setpoint.ZERO
+
+
+def test_helpers():
+    res = PlanResult(np.arange(6, dtype=float).reshape(3, 2).repeat(1, 0)[:, [0, 1, 1]], 0.1,
+                     np.zeros((4, 3)), np.zeros((1, 4, 3)), np.zeros(1), 1.0)
+    np.testing.assert_allclose(sample_plan(res, 10.0, 10.15), res.controls_ned_m_s[1])
+    np.testing.assert_allclose(sample_plan(res, 10.0, 9.0), res.controls_ned_m_s[0])
+    assert sample_plan(res, 10.0, 10.31) is None
+    assert classify_mode(None) is Mode.UNKNOWN
+    assert classify_mode(status(0.0, offboard=False, hold=True)) is Mode.HOLD
+    assert classify_mode(status(0.0, offboard=False)) is Mode.OTHER
+    assert exit_code("reached") == 0 and exit_code("pilot_takeover") == 4
+    assert exit_code("something odd") == 1
