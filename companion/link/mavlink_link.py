@@ -502,6 +502,7 @@ class MavlinkLink:
                 msg.min_distance,
                 msg.max_distance,
                 msg.orientation,
+                getattr(msg, "signal_quality", 0),
             )
         except rejected as exc:
             self.counters["rejected_distance_sensor"] += 1

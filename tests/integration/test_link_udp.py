@@ -264,3 +264,26 @@ def test_command_ack_and_sending(link, peer):
     assert peer.got("STATUSTEXT")[0].text == "scp: engaged"
     with pytest.raises(ValueError, match="finite"):
         link.send_velocity_ned((math.nan, 0.0, 0.0))
+
+
+def test_obstacle_distance_decoded_and_malformed_rejected(link, peer):
+    from companion.perception import ObstacleScan
+
+    contact(link, peer)
+    distances = [500] * 72
+    peer.conn.mav.obstacle_distance_send(
+        1_000_000, mavlink.MAV_DISTANCE_SENSOR_LASER, distances, 5, 20, 1200, 0.0, 0.0,
+        mavlink.MAV_FRAME_BODY_FRD,
+    )
+    peer.conn.mav.obstacle_distance_send(    # increment 0 and increment_f 0: malformed
+        1_000_000, mavlink.MAV_DISTANCE_SENSOR_LASER, distances, 0, 20, 1200, 0.0, 0.0,
+        mavlink.MAV_FRAME_BODY_FRD,
+    )
+    peer.conn.mav.obstacle_distance_send(    # min > max: malformed
+        1_000_000, mavlink.MAV_DISTANCE_SENSOR_LASER, distances, 5, 1300, 1200, 0.0, 0.0,
+        mavlink.MAV_FRAME_BODY_FRD,
+    )
+    scans = [e for e in pump(link, 0.3, peer) if isinstance(e, ObstacleScan)]
+    assert len(scans) == 1
+    assert scans[0].ranges_m[0] == pytest.approx(5.0)
+    assert link.counters["rejected_obstacle_distance"] == 2

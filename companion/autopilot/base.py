@@ -1,0 +1,202 @@
+"""The one small interface the daemon uses to fly any autopilot.
+
+An adapter watches the link's events (``observe``), knows its dialect's modes and commands,
+and sends velocity setpoints. Mode and arming requests are non-blocking: they return a
+``PendingCommand`` that ``tick()`` re-sends until acknowledged, so the control loop keeps
+streaming setpoints meanwhile; ``wait()`` is the blocking form for start-up code.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import ClassVar, Protocol
+
+from companion.autopilot.commands import CommandTracker, PendingCommand
+from companion.autopilot.params import AutopilotParams
+from companion.errors import AutopilotRejected
+from companion.link import events as ev
+from companion.link.mavlink_link import mavlink
+
+log = logging.getLogger(__name__)
+
+
+class AutopilotLink(Protocol):
+    """What an adapter needs from MavlinkLink / FakeLink."""
+
+    connected: bool
+
+    def poll(self, timeout_s: float) -> list: ...
+
+    def send_command_long(
+        self, command: int, params: Sequence[float] = (), confirmation: int = 0
+    ) -> bool: ...
+
+    def send_velocity_ned(
+        self, vel_ned_m_s: Sequence[float], yaw_rate_rad_s: float | None = None
+    ) -> bool: ...
+
+
+class Autopilot(ABC):
+    """Dialect adapter. Class attributes tell the daemon what the autopilot needs:
+
+    kind: "px4" | "ardupilot";
+    setpoint_max_gap_s: setpoints must follow each other at least this often;
+    arm_in_offboard_mode: switch to the offboard mode before arming and taking off
+    (ArduPilot takes off in GUIDED; PX4 takes off in AUTO.TAKEOFF and switches after);
+    needs_prestream_s (property): stream setpoints this long before request_offboard().
+    """
+
+    kind: ClassVar[str]
+    setpoint_max_gap_s: ClassVar[float]
+    arm_in_offboard_mode: ClassVar[bool]
+
+    def __init__(
+        self,
+        link: AutopilotLink,
+        params: AutopilotParams | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.link = link
+        self.params = params or AutopilotParams()
+        self._clock = clock
+        self.commands = CommandTracker(link, self.params, clock)
+        self.status: ev.VehicleStatus | None = None
+        self.health: ev.Health | None = None
+        self.ekf: ev.EkfStatus | None = None
+        self.home: ev.HomePosition | None = None
+        self.landed_state: str = "undefined"
+
+    # ------------------------------------------------------------------ state
+    def observe(self, event: object) -> None:
+        """Feed every event from link.poll() here."""
+        if isinstance(event, ev.VehicleStatus):
+            self.status = event
+        elif isinstance(event, ev.CommandAck):
+            self.commands.on_ack(event)
+        elif isinstance(event, ev.Health):
+            self.health = event
+        elif isinstance(event, ev.EkfStatus):
+            self.ekf = event
+        elif isinstance(event, ev.HomePosition):
+            self.home = event
+        elif isinstance(event, ev.LandedStateChanged):
+            self.landed_state = event.landed_state
+
+    def tick(self, now_s: float | None = None) -> None:
+        """Call from the loop: re-sends unacknowledged commands."""
+        self.commands.tick(now_s)
+
+    @property
+    def needs_prestream_s(self) -> float:
+        return 0.0
+
+    def is_offboard(self, status: ev.VehicleStatus | None = None) -> bool:
+        """True when the (given or latest) status shows the mode we may command in."""
+        status = status or self.status
+        return status is not None and status.in_offboard_mode
+
+    def is_armed(self) -> bool:
+        return self.status is not None and self.status.armed
+
+    def in_air(self) -> bool:
+        return self.landed_state in ("in_air", "takeoff")
+
+    def is_armable(self) -> bool:
+        """SYS_STATUS pre-arm bit healthy (when reported)."""
+        return self.health is not None and self.health.armable is True
+
+    # ------------------------------------------------------------------ commands
+    def _set_mode(self, base_mode: int, custom: float, sub: float, label: str) -> PendingCommand:
+        return self.commands.submit(
+            mavlink.MAV_CMD_DO_SET_MODE, (float(base_mode), custom, sub), label=label
+        )
+
+    def _base_mode(self) -> int:
+        """MAV_CMD_DO_SET_MODE param1: custom mode enabled, armed flag kept as it is."""
+        armed = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.is_armed() else 0
+        return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | armed
+
+    def request_arm(self) -> PendingCommand:
+        return self.commands.submit(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), label="arm")
+
+    def request_disarm(self) -> PendingCommand:
+        return self.commands.submit(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,), label="disarm")
+
+    def request_land(self) -> PendingCommand:
+        """MAV_CMD_NAV_LAND at the current position (NaN = keep yaw / here)."""
+        return self.commands.submit(
+            mavlink.MAV_CMD_NAV_LAND,
+            (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan),
+            label="land",
+        )
+
+    @abstractmethod
+    def request_offboard(self) -> PendingCommand:
+        """Ask for the mode in which we command velocity (PX4 OFFBOARD, ArduPilot GUIDED)."""
+
+    @abstractmethod
+    def request_hold(self) -> PendingCommand:
+        """Ask the autopilot to hold position itself (also what to do when we leave)."""
+
+    @abstractmethod
+    def request_takeoff(self, alt_m: float) -> PendingCommand:
+        """Take off to alt_m above home (armed, on the ground)."""
+
+    def release(self) -> PendingCommand:
+        """Leaving offboard control for any reason: stop, then let the autopilot hold."""
+        return self.request_hold()
+
+    def send_velocity(
+        self, vel_ned_m_s: Sequence[float], yaw_rate_rad_s: float | None = None
+    ) -> bool:
+        """One velocity setpoint in local NED (m/s); yaw_rate_rad_s None = yaw ignored."""
+        return self.link.send_velocity_ned(vel_ned_m_s, yaw_rate_rad_s)
+
+    # ------------------------------------------------------------------ blocking forms
+    def wait(
+        self,
+        pending: PendingCommand,
+        on_event: Callable[[object], None] | None = None,
+        poll_s: float = 0.02,
+    ) -> None:
+        """Block until pending is done (polling the link); AutopilotRejected unless accepted.
+        Every event polled meanwhile goes to observe() and then to on_event."""
+        while not pending.done:
+            self._pump(poll_s, on_event)
+        pending.raise_for_result()
+
+    def wait_armable(
+        self,
+        timeout_s: float,
+        on_event: Callable[[object], None] | None = None,
+        poll_s: float = 0.05,
+    ) -> None:
+        """Block until is_armable(); AutopilotRejected after timeout_s."""
+        deadline = self._clock() + timeout_s
+        while not self.is_armable():
+            if self._clock() >= deadline:
+                raise AutopilotRejected(
+                    f"vehicle not armable after {timeout_s:g} s ({self.armable_reason()})"
+                )
+            self._pump(poll_s, on_event)
+
+    def armable_reason(self) -> str:
+        """Why is_armable() is False, for messages."""
+        if self.health is None:
+            return "no SYS_STATUS received"
+        if self.health.armable is None:
+            return "SYS_STATUS does not report the pre-arm check"
+        if not self.health.armable:
+            return "pre-arm checks failing"
+        return "ok"
+
+    def _pump(self, poll_s: float, on_event: Callable[[object], None] | None) -> None:
+        for event in self.link.poll(poll_s):
+            self.observe(event)
+            if on_event is not None:
+                on_event(event)
+        self.tick()
