@@ -1,0 +1,278 @@
+"""One closed-loop flight, in-process and in sim time (faster than real time).
+
+The loop is the daemon's, without sockets: every control period the simulated LiDAR scan is
+encoded as OBSTACLE_DISTANCE exactly as ``scp-sim`` sends it, decoded by the daemon's
+perception (``scan_from_obstacle_distance`` -> ``Perception``), and the planner plans on the
+sensed distance field only, never on the true cylinders. Between planner steps the vehicle is
+stepped at the sim rate with the plan sampled at the time elapsed since it was made. Wall time
+is measured per planner step (ms/step, deadline misses) but never feeds back into the flight,
+so the outcome depends only on the world, the method and the seed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from companion.bench import metrics
+from companion.errors import PlannerError
+from companion.perception import (
+    Perception,
+    PerceptionParams,
+    scan_from_obstacle_distance,
+    scan_to_points_ne,
+)
+from companion.planner import PlannerConfig, PlannerState, make_planner
+from sim_bridge.obstacle_distance import encode_obstacle_distance
+from sim_bridge.sim import SimParams, Simulation
+from sim_bridge.world import World
+
+log = logging.getLogger(__name__)
+
+FAILURES = ("collision", "stuck", "timeout")
+"""Failure kinds, in the order they are checked each sim step."""
+
+
+@dataclass(frozen=True)
+class EpisodeParams:
+    """How one flight is run and judged."""
+
+    control_rate_hz: float = 10.0  # planner steps per second of sim time (the daemon's rate)
+    sim_rate_hz: float = 50.0  # vehicle steps per second of sim time
+    timeout_s: float = 90.0  # sim time after which a flight that has not arrived fails
+    stuck_window_s: float = 10.0  # no progress toward the goal for this long = stuck
+    stuck_progress_m: float = 0.5  # ... where progress means the best distance shrank this much
+    lidar_sectors: int = 72  # OBSTACLE_DISTANCE sectors, as scp-sim sends them
+    snapshot_max_samples: int = 200  # sampled trajectories kept for the Fig. 1 style plot
+
+    def __post_init__(self) -> None:
+        for name in ("control_rate_hz", "sim_rate_hz", "timeout_s", "stuck_window_s",
+                     "stuck_progress_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"EpisodeParams.{name} must be a positive number, got {value!r}")
+        if self.sim_rate_hz < self.control_rate_hz:
+            raise ValueError(
+                f"EpisodeParams.sim_rate_hz ({self.sim_rate_hz}) must be >= control_rate_hz "
+                f"({self.control_rate_hz})")
+        ratio = self.sim_rate_hz / self.control_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(
+                "EpisodeParams.sim_rate_hz must be a whole multiple of control_rate_hz, got "
+                f"{self.sim_rate_hz} / {self.control_rate_hz}")
+        if self.lidar_sectors <= 0:
+            raise ValueError(f"EpisodeParams.lidar_sectors must be > 0, got {self.lidar_sectors}")
+        if self.snapshot_max_samples < 0:
+            raise ValueError("EpisodeParams.snapshot_max_samples must be >= 0, got "
+                             f"{self.snapshot_max_samples}")
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def substeps(self) -> int:
+        return round(self.sim_rate_hz / self.control_rate_hz)
+
+
+@dataclass(frozen=True)
+class Method:
+    """One row of the table: a label and the planner configuration (nested dict)."""
+
+    name: str
+    label: str
+    planner: dict[str, Any]
+
+    def config(self) -> PlannerConfig:
+        return PlannerConfig.from_dict(self.planner)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One planner step kept for the Fig. 1 style plot."""
+
+    time_s: float
+    pos_ned_m: np.ndarray  # (3,)
+    path_ned_m: np.ndarray  # (T+1, 3) optimal plan
+    samples_path_ned_m: np.ndarray  # (k, T+1, 3) final sampled trajectories, k <= K
+    points_ne_m: np.ndarray  # (P, 2) sensed obstacle points at that step
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Outcome and metrics of one flight, plus what the figures need."""
+
+    world: str
+    method: str
+    trial: int
+    seed: int
+    success: bool
+    failure: str  # "" on success, else one of FAILURES
+    flight_time_s: float
+    path_length_m: float
+    avg_speed_m_s: float
+    min_clearance_m: float  # vehicle body (centre - radius) to nearest cylinder, ground truth
+    rms_jerk_m_s3: float  # of the commanded velocity sampled at the control rate
+    planner_ms_median: float
+    planner_ms_max: float
+    deadline_misses: int  # planner steps slower than the control period (wall time)
+    planner_steps: int
+    planner_errors: int  # steps where the planner raised; the vehicle braked instead
+    final_dist_to_goal_m: float
+    path_ne_m: np.ndarray = field(repr=False)  # (N, 2) vehicle track at the control rate
+    snapshot: Snapshot | None = field(default=None, repr=False)
+
+    def row(self) -> dict[str, Any]:
+        """The scalar fields, for CSV/JSON."""
+        return {
+            "world": self.world, "method": self.method, "trial": self.trial, "seed": self.seed,
+            "success": self.success, "failure": self.failure,
+            "flight_time_s": self.flight_time_s, "path_length_m": self.path_length_m,
+            "avg_speed_m_s": self.avg_speed_m_s, "min_clearance_m": self.min_clearance_m,
+            "rms_jerk_m_s3": self.rms_jerk_m_s3, "planner_ms_median": self.planner_ms_median,
+            "planner_ms_max": self.planner_ms_max, "deadline_misses": self.deadline_misses,
+            "planner_steps": self.planner_steps, "planner_errors": self.planner_errors,
+            "final_dist_to_goal_m": self.final_dist_to_goal_m,
+        }
+
+
+def episode_seeds(seed: int, trial: int) -> tuple[int, np.random.Generator]:
+    """Sim seed and planner generator of one trial, derived from the run seed.
+
+    The same trial index gets the same seeds for every method, so rows differ only by method.
+    """
+    ss = np.random.SeedSequence([seed, trial])
+    sim_ss, planner_ss = ss.spawn(2)
+    return int(sim_ss.generate_state(1)[0]), np.random.default_rng(planner_ss)
+
+
+def run_episode(world: World, method: Method, trial: int, seed: int,
+                params: EpisodeParams | None = None,
+                perception_params: PerceptionParams | None = None,
+                keep_snapshot: bool = False) -> EpisodeResult:
+    """Fly one closed-loop episode and measure it (see the module docstring)."""
+    params = params or EpisodeParams()
+    sim_seed, planner_rng = episode_seeds(seed, trial)
+    planner = make_planner(method.config(), planner_rng)
+    perception = Perception(perception_params or PerceptionParams())
+    sim = Simulation(world, SimParams(), np.random.default_rng(sim_seed))
+    goal_ned_m = np.asarray(world.goal_ned_m, dtype=float)
+    cylinders = np.asarray(world.cylinders, dtype=float).reshape(-1, 3)
+    vehicle_radius_m = sim.params.vehicle.radius_m
+    period_s = params.control_period_s
+    sim_dt_s = 1.0 / params.sim_rate_hz
+
+    start_ned_m = np.array(sim.vehicle.pos_ned_m, dtype=float)
+    half_dist_m = 0.5 * float(np.linalg.norm(goal_ned_m - start_ned_m))
+    monitor = metrics.ProgressMonitor(params.stuck_window_s, params.stuck_progress_m)
+    track_ned_m = [start_ned_m.copy()]  # every sim step
+    track_ne_m = [start_ned_m[:2].copy()]  # every control period
+    vel_cmd_ned_m_s: list[np.ndarray] = []  # first command of every control period
+    planner_ms: list[float] = []
+    planner_errors = 0
+    snapshot: Snapshot | None = None
+    failure = ""
+    arrived = False
+    t0_s = sim.time_s
+
+    while not arrived and not failure:
+        now_s = sim.time_s
+        pos_ned_m = np.array(sim.vehicle.pos_ned_m, dtype=float)
+        yaw_rad = float(sim.vehicle.yaw_rad)
+        lidar = sim.scan()
+        for msg in encode_obstacle_distance(lidar, sectors=params.lidar_sectors):
+            scan = scan_from_obstacle_distance(
+                now_s, msg["distances"], msg["increment"], msg["increment_f"],
+                msg["angle_offset"], msg["min_distance"], msg["max_distance"], msg["frame"])
+            perception.add_scan(scan, pos_ned_m, yaw_rad)
+        distances = perception.field(pos_ned_m[:2], now_s)
+        state = PlannerState(pos_ned_m=pos_ned_m, vel_ned_m_s=np.array(sim.vehicle.vel_ned_m_s,
+                                                                        dtype=float))
+        if planner_ms:
+            planner.shift(period_s)
+        wall0 = time.perf_counter()
+        try:
+            plan = planner.plan(state, goal_ned_m, distances)
+        except PlannerError as exc:  # the daemon's supervisor brakes for this period
+            log.warning("planner error world=%s method=%s trial=%d t=%.2f: %s",
+                        world.name, method.name, trial, now_s, exc)
+            plan = None
+            planner_errors += 1
+        planner_ms.append(1000.0 * (time.perf_counter() - wall0))
+        if plan is None:
+            vel_cmd_ned_m_s.append(np.zeros(3))
+            for _ in range(params.substeps):
+                sim.step(sim_dt_s, None)
+                track_ned_m.append(np.array(sim.vehicle.pos_ned_m, dtype=float))
+            track_ne_m.append(np.array(sim.vehicle.pos_ned_m[:2], dtype=float))
+            failure = "collision" if sim.collided else ""
+            continue
+
+        if keep_snapshot and snapshot is None:
+            last_step = (now_s - t0_s, pos_ned_m, plan, scan, yaw_rad)
+            if float(np.linalg.norm(goal_ned_m - pos_ned_m)) <= half_dist_m:
+                snapshot = _snapshot(*last_step, params)
+
+        controls = np.asarray(plan.controls_ned_m_s, dtype=float)  # (T, 3)
+        vel_cmd_ned_m_s.append(controls[0].copy())
+        for sub in range(params.substeps):
+            idx = min(int((sub * sim_dt_s + 1e-9) / plan.dt_s), controls.shape[0] - 1)
+            sim.step(sim_dt_s, controls[idx])
+            pos = np.array(sim.vehicle.pos_ned_m, dtype=float)
+            track_ned_m.append(pos)
+            t_s = sim.time_s - t0_s
+            dist_m = float(np.linalg.norm(goal_ned_m - pos))
+            if sim.collided:
+                failure = "collision"
+            elif sim.reached_goal:
+                arrived = True
+            elif monitor.update(t_s, dist_m):
+                failure = "stuck"
+            elif t_s >= params.timeout_s:
+                failure = "timeout"
+            if failure or arrived:
+                break
+        track_ne_m.append(np.array(sim.vehicle.pos_ned_m[:2], dtype=float))
+
+    if keep_snapshot and snapshot is None:  # never half way: show the last step instead
+        snapshot = _snapshot(*last_step, params)
+    flight_time_s = sim.time_s - t0_s
+    track = np.asarray(track_ned_m)
+    length_m = metrics.path_length_m(track)
+    return EpisodeResult(
+        world=world.name, method=method.name, trial=trial, seed=seed,
+        success=arrived, failure=failure, flight_time_s=flight_time_s,
+        path_length_m=length_m,
+        avg_speed_m_s=metrics.average_speed_m_s(length_m, flight_time_s),
+        min_clearance_m=metrics.min_clearance_m(track[:, :2], cylinders, vehicle_radius_m),
+        rms_jerk_m_s3=metrics.rms_jerk_m_s3(np.asarray(vel_cmd_ned_m_s), period_s),
+        planner_ms_median=float(np.median(planner_ms)),
+        planner_ms_max=float(np.max(planner_ms)),
+        deadline_misses=int(sum(ms > 1000.0 * period_s for ms in planner_ms)),
+        planner_steps=len(planner_ms),
+        planner_errors=planner_errors,
+        final_dist_to_goal_m=float(np.linalg.norm(goal_ned_m - track[-1])),
+        path_ne_m=np.asarray(track_ne_m),
+        snapshot=snapshot,
+    )
+
+
+def _snapshot(time_s: float, pos_ned_m: np.ndarray, plan: Any, scan: Any, yaw_rad: float,
+              params: EpisodeParams) -> Snapshot:
+    """The plan of one step, its samples (at most snapshot_max_samples) and the sensed hits."""
+    samples = np.asarray(plan.samples_path_ned_m, dtype=float)  # (K, T+1, 3)
+    k = samples.shape[0]
+    if k > params.snapshot_max_samples:
+        keep = np.linspace(0, k - 1, params.snapshot_max_samples).round().astype(int)
+        samples = samples[keep]
+    return Snapshot(
+        time_s=time_s, pos_ned_m=pos_ned_m.copy(),
+        path_ned_m=np.asarray(plan.path_ned_m, dtype=float).copy(),
+        samples_path_ned_m=samples.copy(),
+        points_ne_m=np.asarray(scan_to_points_ne(scan, pos_ned_m, yaw_rad), dtype=float),
+    )

@@ -1,0 +1,342 @@
+"""`scp-bench table`: the paper's Table I as closed-loop flights, in-process and in parallel.
+
+Every (world, method, trial) is one :func:`companion.bench.episode.run_episode`; trials get
+seeds derived from ``--seed`` (the same for every method), so the same seed gives the same
+table except for the wall-time columns (ms/step, Hz, deadline misses). Episodes are spread
+over ``--jobs`` spawned processes, each with single-threaded numpy.
+
+Outputs in ``--out``: ``results.csv`` (one row per flight), ``results.json`` (rows, per-row
+summaries and the run's settings), ``table.md`` (per world: SR %, FT s, AS m/s as in the
+paper, plus clearance, jerk and planner rate) and ``<world>.png`` (cylinders, every method's
+paths, and the sampled trajectories of one planner step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from companion.bench import metrics
+from companion.bench.episode import FAILURES, EpisodeParams, EpisodeResult, Method, run_episode
+
+log = logging.getLogger(__name__)
+
+DEFAULT_WORLDS = ("forest_a", "forest_b", "forest_c")
+DEFAULT_METHODS_FILE = Path(__file__).resolve().parents[2] / "configs" / "bench" / "methods.yaml"
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+              "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One flight to run; picklable so it can cross into a worker process."""
+
+    world: Any  # sim_bridge.world.World
+    method: Method
+    trial: int
+    seed: int
+    keep_snapshot: bool
+    params: EpisodeParams
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The `scp-bench table` options."""
+    parser.add_argument("--worlds", nargs="+", default=list(DEFAULT_WORLDS), metavar="FILE",
+                        help="world presets or YAML files (default: %(default)s)")
+    parser.add_argument("--random-worlds", type=int, default=0, metavar="N",
+                        help="also fly N random forests (sim_bridge random_forest with its "
+                             "default density, seeds 1000 * --seed + i)")
+    parser.add_argument("--methods", nargs="+", default=None, metavar="NAME",
+                        help="method names from --methods-file (default: all, in file order)")
+    parser.add_argument("--methods-file", type=Path, default=DEFAULT_METHODS_FILE,
+                        help="YAML of methods (default: configs/bench/methods.yaml)")
+    parser.add_argument("--trials", type=int, default=10, help="flights per world and method")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes")
+    parser.add_argument("--seed", type=int, default=0, help="run seed; trials derive from it")
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the table; 0 on success, 2 on bad arguments or input files."""
+    try:
+        methods = select_methods(load_methods(args.methods_file), args.methods)
+        worlds = resolve_worlds(args.worlds, args.random_worlds, args.seed)
+        if args.trials < 1:
+            raise ValueError(f"--trials must be >= 1, got {args.trials}")
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    except ValueError as exc:
+        print(f"scp-bench table: {exc}", file=sys.stderr)
+        return 2
+    params = EpisodeParams()
+    jobs = build_jobs(worlds, methods, args.trials, args.seed, params)
+    wall0 = time.monotonic()
+    results = run_jobs(jobs, args.jobs, progress=sys.stderr)
+    wall_s = time.monotonic() - wall0
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results, [w.name for w in worlds], list(methods))
+    write_csv(out / "results.csv", results)
+    settings = {
+        "command": " ".join(["scp-bench", *sys.argv[1:]]),
+        "worlds": [w.name for w in worlds], "methods": {m.name: m.planner for m in
+                                                         methods.values()},
+        "trials": args.trials, "jobs": args.jobs, "seed": args.seed, "wall_time_s": wall_s,
+        "episode": params.__dict__,
+    }
+    write_json(out / "results.json", results, summary, settings)
+    (out / "table.md").write_text(format_table(summary, methods, [w.name for w in worlds]))
+    if not args.no_figures:
+        from companion.bench import figures
+
+        for world in worlds:
+            figures.world_figure(out / f"{world.name}.png", world,
+                                 [r for r in results if r.world == world.name], methods)
+    print(f"{len(results)} flights in {wall_s:.1f} s wall time; outputs in {out}",
+          file=sys.stderr)
+    print((out / "table.md").read_text())
+    return 0
+
+
+def load_methods(path: Path) -> dict[str, Method]:
+    """Methods from YAML ``{name: {label, planner}}``; ValueError naming the file and key."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read methods: {exc}") from None
+    if not isinstance(data, dict) or not data:
+        raise ValueError(f"{path}: expected a mapping of method names")
+    methods = {}
+    for name, spec in data.items():
+        if not isinstance(spec, dict) or set(spec) != {"label", "planner"}:
+            raise ValueError(f"{path}: {name}: expected exactly the keys label and planner")
+        method = Method(name=str(name), label=str(spec["label"]), planner=spec["planner"])
+        try:
+            method.config()
+        except ValueError as exc:
+            raise ValueError(f"{path}: {name}: {exc}") from None
+        methods[method.name] = method
+    return methods
+
+
+def select_methods(methods: dict[str, Method], names: Sequence[str] | None) -> dict[str, Method]:
+    """The named methods in the given order (all when names is None)."""
+    if names is None:
+        return methods
+    unknown = [n for n in names if n not in methods]
+    if unknown:
+        raise ValueError(f"unknown method {unknown[0]!r}; choose from {', '.join(methods)}")
+    return {n: methods[n] for n in names}
+
+
+def resolve_worlds(names: Iterable[str], random_worlds: int, seed: int) -> list[Any]:
+    """Presets / files, then ``random_worlds`` seeded random forests."""
+    from sim_bridge.world import WorldError, load_world, random_forest
+
+    worlds = []
+    for name in names:
+        try:
+            worlds.append(load_world(name))
+        except (WorldError, OSError) as exc:
+            raise ValueError(f"world {name!r}: {exc}") from None
+    if random_worlds < 0:
+        raise ValueError(f"--random-worlds must be >= 0, got {random_worlds}")
+    for i in range(random_worlds):
+        worlds.append(random_forest(seed=1000 * seed + i))
+    seen = set()
+    for w in worlds:
+        if w.name in seen:
+            raise ValueError(f"world name {w.name!r} appears twice")
+        seen.add(w.name)
+    return worlds
+
+
+def build_jobs(worlds: Sequence[Any], methods: dict[str, Method], trials: int, seed: int,
+               params: EpisodeParams) -> list[Job]:
+    """Every (world, method, trial); trial 0 keeps a planner snapshot for the figure."""
+    return [Job(world=w, method=m, trial=t, seed=seed, keep_snapshot=(t == 0), params=params)
+            for w in worlds for m in methods.values() for t in range(trials)]
+
+
+def run_job(job: Job) -> EpisodeResult:
+    """Top-level (spawn-safe) worker entry point."""
+    return run_episode(job.world, job.method, job.trial, job.seed, job.params,
+                       keep_snapshot=job.keep_snapshot)
+
+
+def _single_thread_numpy() -> None:
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
+
+
+def run_jobs(jobs: Sequence[Job], workers: int, progress=None) -> list[EpisodeResult]:
+    """Run all jobs (in ``workers`` spawned processes when > 1); results in job order."""
+    bar = ProgressBar(len(jobs), progress)
+    results: list[EpisodeResult | None] = [None] * len(jobs)
+    if workers == 1:
+        for i, job in enumerate(jobs):
+            results[i] = run_job(job)
+            bar.advance()
+    else:
+        import multiprocessing
+
+        saved = {n: os.environ.get(n) for n in THREAD_ENV}
+        _single_thread_numpy()  # inherited by the spawned workers before they import numpy
+        try:
+            # The heaviest jobs (large K) first, so the pool does not end on a long straggler.
+            order = sorted(range(len(jobs)), key=lambda i: -_job_cost(jobs[i]))
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                     initializer=_single_thread_numpy) as pool:
+                futures = {pool.submit(run_job, jobs[i]): i for i in order}
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    bar.advance()
+        finally:
+            for n, v in saved.items():
+                if v is None:
+                    os.environ.pop(n, None)
+                else:
+                    os.environ[n] = v
+    bar.close()
+    return [r for r in results if r is not None]
+
+
+def _job_cost(job: Job) -> float:
+    return float(job.method.config().mppi.num_samples)
+
+
+class ProgressBar:
+    """A plain one-line progress bar with elapsed time and ETA (no dependency)."""
+
+    def __init__(self, total: int, stream, width: int = 30) -> None:
+        self._total = max(total, 1)
+        self._stream = stream
+        self._width = width
+        self._done = 0
+        self._t0 = time.monotonic()
+        self._draw()
+
+    def advance(self) -> None:
+        self._done += 1
+        self._draw()
+
+    def close(self) -> None:
+        if self._stream is not None:
+            self._stream.write("\n")
+            self._stream.flush()
+
+    def _draw(self) -> None:
+        if self._stream is None:
+            return
+        elapsed = time.monotonic() - self._t0
+        frac = self._done / self._total
+        eta = elapsed / frac - elapsed if self._done else math.nan
+        filled = round(self._width * frac)
+        eta_txt = f"{eta:5.0f}s" if math.isfinite(eta) else "    ?s"
+        self._stream.write(f"\r[{'#' * filled}{'.' * (self._width - filled)}] "
+                           f"{self._done}/{self._total} {elapsed:5.0f}s elapsed, ETA {eta_txt}")
+        self._stream.flush()
+
+
+def summarize(results: Sequence[EpisodeResult], worlds: Sequence[str],
+              methods: Sequence[str]) -> list[dict[str, Any]]:
+    """One summary per (world, method): SR, FT/AS/jerk over successes, clearance over all."""
+    out = []
+    for w in worlds:
+        for m in methods:
+            rows = [r for r in results if r.world == w and r.method == m]
+            if not rows:
+                continue
+            ok = [r for r in rows if r.success]
+            steps = sum(r.planner_steps for r in rows)
+            out.append({
+                "world": w, "method": m, "flights": len(rows), "successes": len(ok),
+                "success_rate_pct": 100.0 * len(ok) / len(rows),
+                **{f"{kind}s": sum(r.failure == kind for r in rows) for kind in FAILURES},
+                "flight_time_s": metrics.mean_or_nan([r.flight_time_s for r in ok]),
+                "avg_speed_m_s": metrics.mean_or_nan([r.avg_speed_m_s for r in ok]),
+                "path_length_m": metrics.mean_or_nan([r.path_length_m for r in ok]),
+                "rms_jerk_m_s3": metrics.mean_or_nan([r.rms_jerk_m_s3 for r in ok]),
+                "min_clearance_m": metrics.mean_or_nan([r.min_clearance_m for r in rows]),
+                "worst_clearance_m": min(r.min_clearance_m for r in rows),
+                "planner_ms_median": metrics.median_or_nan([r.planner_ms_median for r in rows]),
+                "deadline_miss_pct": 100.0 * sum(r.deadline_misses for r in rows) / max(steps, 1),
+            })
+    return out
+
+
+def _fmt(value: float, digits: int) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def format_table(summary: Sequence[dict[str, Any]], methods: dict[str, Method],
+                 worlds: Sequence[str]) -> str:
+    """Markdown: one table per world in the paper's layout plus our extra columns."""
+    lines = []
+    for w in worlds:
+        lines += [f"### {w}", "",
+                  "| Method | SR [%] | FT [s] | AS [m/s] | fail c/s/t | clearance [m] (worst) "
+                  "| jerk [m/s^3] | ms/step | Hz | misses [%] |",
+                  "|---|---:|---:|---:|:---:|---:|---:|---:|---:|---:|"]
+        for s in summary:
+            if s["world"] != w:
+                continue
+            ms = s["planner_ms_median"]
+            hz = 1000.0 / ms if ms and math.isfinite(ms) and ms > 0 else math.nan
+            lines.append(
+                f"| {methods[s['method']].label} | {s['success_rate_pct']:.0f} "
+                f"| {_fmt(s['flight_time_s'], 1)} | {_fmt(s['avg_speed_m_s'], 3)} "
+                f"| {s['collisions']}/{s['stucks']}/{s['timeouts']} "
+                f"| {_fmt(s['min_clearance_m'], 2)} ({_fmt(s['worst_clearance_m'], 2)}) "
+                f"| {_fmt(s['rms_jerk_m_s3'], 2)} | {_fmt(ms, 1)} | {_fmt(hz, 0)} "
+                f"| {s['deadline_miss_pct']:.1f} |")
+        lines.append("")
+    lines.append("SR: success rate; FT, AS, jerk: means over successful flights; fail c/s/t: "
+                 "collisions / stuck / timeouts; clearance: mean (and worst) per-flight minimum "
+                 "distance from the vehicle centre to a cylinder surface; ms/step, Hz, misses: "
+                 "planner wall time per step (median), its rate, and steps slower than the "
+                 "control period (these depend on the machine's load; everything else is "
+                 "determined by the seed).")
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, results: Sequence[EpisodeResult]) -> None:
+    """One row per flight."""
+    rows = [r.row() for r in results]
+    with open(path, "w", newline="") as f:
+        if not rows:
+            return
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def write_json(path: Path, results: Sequence[EpisodeResult], summary: Sequence[dict[str, Any]],
+               settings: dict[str, Any]) -> None:
+    """Rows, summaries and settings; non-finite numbers become null."""
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        return v
+
+    doc = {"settings": settings, "summary": list(summary), "flights": [r.row() for r in results]}
+    path.write_text(json.dumps(clean(doc), indent=1, default=str) + "\n")

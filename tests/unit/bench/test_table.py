@@ -1,0 +1,68 @@
+"""Smoke run of `scp-bench table` (what CI runs): one world, two trials, two methods."""
+
+import argparse
+import csv
+import json
+
+import pytest
+
+from companion.bench import table
+
+
+def _args(tmp_path, **kw):
+    parser = argparse.ArgumentParser()
+    table.add_arguments(parser)
+    argv = ["--worlds", "forest_a", "--methods", "scp_mppi_k50", "mppi_k50", "--trials", "2",
+            "--jobs", "1", "--seed", "7", "--out", str(tmp_path)]
+    return parser.parse_args(argv + kw.get("extra", []))
+
+
+@pytest.mark.slow
+def test_smoke_table_writes_every_output(tmp_path, capsys):
+    assert table.main(_args(tmp_path)) == 0
+    rows = list(csv.DictReader((tmp_path / "results.csv").read_text().splitlines()))
+    assert len(rows) == 4
+    assert {r["method"] for r in rows} == {"scp_mppi_k50", "mppi_k50"}
+    assert {r["trial"] for r in rows} == {"0", "1"}
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert len(doc["flights"]) == 4 and len(doc["summary"]) == 2
+    assert doc["settings"]["seed"] == 7
+    md = (tmp_path / "table.md").read_text()
+    assert "### forest_a" in md and "SCP-MPPI (K = 50)" in md and "MPPI (K = 50)" in md
+    png = (tmp_path / "forest_a.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    err = capsys.readouterr().err
+    assert "4/4" in err
+
+
+def test_bad_arguments_give_a_clear_error_not_a_traceback(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    table.add_arguments(parser)
+    assert table.main(parser.parse_args(["--methods", "nope", "--out", str(tmp_path)])) == 2
+    assert "unknown method 'nope'" in capsys.readouterr().err
+    assert table.main(parser.parse_args(["--worlds", "no_such_world", "--out",
+                                         str(tmp_path)])) == 2
+    assert "no_such_world" in capsys.readouterr().err
+    assert table.main(parser.parse_args(["--trials", "0", "--out", str(tmp_path)])) == 2
+    bad = tmp_path / "methods.yaml"
+    bad.write_text("x: {label: X, planner: {kind: bogus}}\n")
+    assert table.main(parser.parse_args(["--methods-file", str(bad)])) == 2
+    assert "bogus" in capsys.readouterr().err
+
+
+def test_summary_counts_failures_and_averages_successes_only():
+    import numpy as np
+
+    from companion.bench.episode import EpisodeResult
+
+    def r(trial, success, failure, ft):
+        return EpisodeResult("w", "m", trial, 0, success, failure, ft, 2.0 * ft, 2.0, 0.5, 1.0,
+                             3.0, 4.0, 1, 10, 0, 0.1, np.zeros((2, 2)))
+
+    rows = [r(0, True, "", 10.0), r(1, True, "", 20.0), r(2, False, "stuck", 5.0),
+            r(3, False, "collision", 1.0)]
+    (s,) = table.summarize(rows, ["w"], ["m"])
+    assert s["success_rate_pct"] == 50.0
+    assert s["flight_time_s"] == 15.0
+    assert (s["collisions"], s["stucks"], s["timeouts"]) == (1, 1, 0)
+    assert s["deadline_miss_pct"] == pytest.approx(10.0)
