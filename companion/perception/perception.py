@@ -17,7 +17,7 @@ import numpy as np
 from companion.perception.memory import PointMemory
 from companion.perception.points import scan_bearings_ned_rad, scan_to_points_ne
 from companion.perception.scan import ObstacleScan, ScanRejected
-from companion.planner.obstacles import ObstacleDistance, ScanDistanceField
+from companion.planner import ObstacleDistance, ScanDistanceField
 
 log = logging.getLogger(__name__)
 

@@ -1,5 +1,7 @@
 """Fine-mode OBSTACLE_DISTANCE: several messages of one revolution merge into one scan."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -67,7 +69,7 @@ def test_new_time_starts_a_new_revolution_and_finishes_the_partial_one():
 def test_repeated_angle_starts_a_new_revolution():
     asm = ScanAssembler(window_s=1.0)
     asm.add(**_part(1.0, 0.0, 300, increment_f=2.0))  # covers 0..144 deg
-    (first,) = asm.add(**_part(1.01, 100.0, 300, increment_f=2.0))  # overlaps: next revolution
+    (first,) = asm.add(**_part(1.01, 20.0, 300, increment_f=2.0))  # mostly overlaps: next rev.
     assert first.ranges_m.shape == (72,)
     (pending,) = asm.flush()
     assert pending.time_s == 1.01
@@ -93,3 +95,22 @@ def test_rejected_message_leaves_pending_revolution_untouched():
 def test_window_validation():
     with pytest.raises(ValueError, match="window_s"):
         ScanAssembler(window_s=-1.0)
+
+
+@pytest.mark.parametrize("increment_f", [0.3, 1.25, 2.5, 3.6, 4.5, 0.7])
+def test_fine_revolutions_of_various_widths_complete_exactly_once(increment_f):
+    asm = ScanAssembler()
+    span = 72 * increment_f
+    n_msgs = math.ceil(360 / span - 1e-9)
+    offsets = [k * span for k in range(n_msgs)]
+    outs = []
+    for off in offsets:
+        used = min(72, math.ceil((360.0 - off) / increment_f - 1e-9))
+        d = [250] * used + [65535] * (72 - used)
+        # angles travel as float32 in MAVLink
+        inc32, off32 = float(np.float32(increment_f)), float(np.float32(off))
+        outs.append(asm.add(**_part(3.0, off32, 0, increment_f=inc32, distances_cm=d)))
+    assert [len(o) for o in outs] == [0] * (len(offsets) - 1) + [1]
+    scan = outs[-1][0]
+    assert scan.ranges_m.shape == (math.ceil(360 / increment_f - 1e-9),)
+    assert np.all(scan.ranges_m == 2.5)
