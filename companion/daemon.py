@@ -18,11 +18,12 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
 
+from companion.autopilot import Autopilot
 from companion.flightlog import FlightLog
 from companion.link import events as ev
 from companion.perception import ObstacleScan, Perception, scan_to_points_ne
@@ -86,14 +87,6 @@ def classify_mode(status: ev.VehicleStatus | None) -> Mode:
     return Mode.OTHER
 
 
-class Autopilot(Protocol):
-    """What the daemon needs from an autopilot adapter (companion.autopilot)."""
-
-    def request(self, req: Request, takeoff_alt_m: float) -> None: ...
-    def send_velocity(self, vel_ned_m_s: np.ndarray, yaw_rate_rad_s: float | None) -> None: ...
-    def release(self, land: bool) -> None: ...
-
-
 class Planner(Protocol):
     def plan(self, state: PlannerState, goal_ned_m: np.ndarray, distances: Any) -> PlanResult: ...
     def shift(self, elapsed_s: float) -> None: ...
@@ -151,7 +144,7 @@ class Daemon:
     def __init__(
         self,
         link: Any,
-        autopilot: Autopilot,
+        make_autopilot: Callable[[str | None], Autopilot],
         planner: Planner,
         perception: Perception,
         supervisor: Supervisor,
@@ -164,7 +157,9 @@ class Daemon:
         goal_relative: bool = False,
     ) -> None:
         self.link = link
-        self.autopilot = autopilot
+        self._make_autopilot = make_autopilot
+        self.autopilot: Autopilot | None = None
+        self._early_events: dict[type, object] = {}  # newest of each kind before the adapter
         self.planner = planner
         self.perception = perception
         self.supervisor = supervisor
@@ -210,7 +205,11 @@ class Daemon:
         self.counters[key] = self.counters.get(key, 0) + 1
 
     def handle_event(self, event: object) -> None:
-        """Route one link event to the state tracker or perception."""
+        """Route one link event to the adapter, the state tracker or perception."""
+        if self.autopilot is not None:
+            self.autopilot.observe(event)
+        elif not isinstance(event, ObstacleScan | ev.Odometry | ev.CommandAck):
+            self._early_events[type(event)] = event
         if isinstance(event, ObstacleScan):
             self._on_scan(event)
             return
@@ -366,12 +365,12 @@ class Daemon:
             0.0, now_s - self._scan_age_ref_s)
         return Observation(
             now_s=now_s,
-            link_alive=bool(self.link.connected),
+            link_alive=bool(self.link.connected) and self.autopilot is not None,
             odometry_age_s=self.state.odometry_age_s(now_s),
             scan_age_s=scan_age,
             mode=classify_mode(self.state.status),
             armed=self.state.armed,
-            armable=bool(self.state.armable) and self.state.ekf_pos_ok is not False,
+            armable=self.autopilot is not None and self.autopilot.is_armable(),
             in_air=self.state.in_air(),
             pos_ned_m=pos,
             home_ned_m=self.home_ned_m,
@@ -382,10 +381,46 @@ class Daemon:
             nearest_hit_ne_m=nearest,
         )
 
+    def _ensure_autopilot(self) -> None:
+        """Build the dialect adapter once the link knows which autopilot it talks to."""
+        kind = getattr(self.link, "autopilot_kind", None)
+        if self.autopilot is not None or kind is None:
+            return
+        self.autopilot = self._make_autopilot(kind)
+        for event in self._early_events.values():
+            self.autopilot.observe(event)
+        self._early_events.clear()
+        sp = self.supervisor.params
+        self.supervisor.params = replace(sp, prestream_s=self.autopilot.needs_prestream_s)
+        log.warning("autopilot adapter kind=%s prestream_s=%.1f", kind,
+                    self.autopilot.needs_prestream_s)
+
+    def _request(self, req: Request) -> None:
+        """One supervisor request, in the adapter's dialect (non-blocking)."""
+        ap = self.autopilot
+        assert ap is not None
+        if req in (Request.ARM, Request.TAKEOFF) and ap.arm_in_offboard_mode and \
+                not ap.is_offboard():
+            ap.request_offboard()  # ArduPilot arms and takes off in GUIDED; retried next time
+            return
+        if req is Request.ARM:
+            ap.request_arm()
+        elif req is Request.TAKEOFF:
+            ap.request_takeoff(self.supervisor.params.takeoff_alt_m)
+        elif req is Request.ENGAGE:
+            ap.request_offboard()
+        elif req is Request.HOLD:
+            ap.request_hold()
+        elif req is Request.LAND:
+            ap.request_land()
+
     def tick(self, now_s: float) -> Decision:
         """Read events, plan if due, decide and send one setpoint (or none)."""
         for event in self.link.poll(0.0):
             self.handle_event(event)
+        self._ensure_autopilot()
+        if self.autopilot is not None:
+            self.autopilot.tick(now_s)
         self._service_planner(now_s, want_plan=self.supervisor.state not in TERMINAL)
         obs = self.observe(now_s)
         decision = self.supervisor.step(obs)
@@ -410,8 +445,8 @@ class Daemon:
             if d.done and self._flight_end_s is None:
                 self._flight_end_s = now_s
         for req in d.requests:
-            self.autopilot.request(req, self.supervisor.params.takeoff_alt_m)
-        if d.setpoint is Setpoint.NONE or d.vel_ned_m_s is None:
+            self._request(req)
+        if d.setpoint is Setpoint.NONE or d.vel_ned_m_s is None or self.autopilot is None:
             return
         yaw_rate = self._yaw_rate(d.vel_ned_m_s) if self.params.face_travel else None
         self.autopilot.send_velocity(d.vel_ned_m_s, yaw_rate)
@@ -477,8 +512,12 @@ class Daemon:
                     self.handle_event(event)
         return reason
 
-    def shutdown(self, reason: str) -> None:
-        """Leave safely: zero velocity and release offboard, unless the pilot has control."""
+    def shutdown(self, reason: str, release_wait_s: float = 3.0) -> None:
+        """Leave safely: zero velocity and release offboard, unless the pilot has control.
+
+        Keeps streaming zero velocity (PX4 needs the stream until the mode changes) and
+        pumping the link for up to release_wait_s so the mode command is acknowledged.
+        """
         if self._flight_end_s is None:
             self._flight_end_s = self.clock()
         self.notifier.stopping()
@@ -488,19 +527,37 @@ class Daemon:
             return
         self._released = True
         state = self.supervisor.state
-        ours = self.state.in_offboard_mode and state is not State.PILOT
-        if state is State.PILOT or not self.link.connected:
+        ap = self.autopilot
+        if ap is None or state is State.PILOT or not self.link.connected:
             log.warning("exit without release reason=%s state=%s", reason, state.value)
             return
-        if ours:
-            land = reason == "reached" and self.supervisor.params.on_arrival == "land"
-            log.warning("exit release reason=%s land=%s", reason, land)
-            self.autopilot.send_velocity(np.zeros(3), None)
-            self.autopilot.release(land)
         self.link.send_statustext(f"SCP exit {reason}")
+        if not ap.is_offboard():
+            log.warning("exit reason=%s mode=%s (not ours, nothing to release)", reason,
+                        self.state.mode_name)
+            return
+        land = reason == "reached" and self.supervisor.params.on_arrival == "land"
+        log.warning("exit release reason=%s land=%s", reason, land)
+        ap.send_velocity(np.zeros(3), None)
+        pending = ap.request_land() if land else ap.release()
+        deadline = self.clock() + release_wait_s
+        while self.clock() < deadline and (ap.is_offboard() or not pending.done):
+            for event in self.link.poll(0.05):
+                self.handle_event(event)
+            ap.tick(self.clock())
+            if ap.is_offboard():
+                ap.send_velocity(np.zeros(3), None)
+        # ArduPilot goes BRAKE first and switches to its hold mode from tick(): let it
+        settle_until = min(deadline, self.clock() + ap.params.ardupilot_brake_s + 0.3) \
+            if ap.kind == "ardupilot" and not land else self.clock()
+        while self.clock() < settle_until:
+            for event in self.link.poll(0.05):
+                self.handle_event(event)
+            ap.tick(self.clock())
+        log.warning("released mode=%s ack=%s", self.state.mode_name, pending.describe())
         if self.flightlog is not None:
             self.flightlog.write("state", self.clock(), from_state=state.value, to_state="EXIT",
-                                 reason=f"reason={reason}")
+                                 reason=f"reason={reason} mode={self.state.mode_name}")
 
     def summary(self, reason: str) -> dict[str, Any]:
         """The one-line JSON summary of the flight."""

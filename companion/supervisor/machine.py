@@ -111,14 +111,16 @@ class SupervisorParams:
     def __post_init__(self) -> None:
         for name in (
             "takeoff_alt_m", "odometry_timeout_s", "scan_timeout_s", "link_timeout_s",
-            "prestream_s", "request_retry_s", "armable_timeout_s", "arm_timeout_s",
+            "request_retry_s", "armable_timeout_s", "arm_timeout_s",
             "takeoff_timeout_s", "engage_timeout_s", "arrive_radius_m",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        if not (math.isfinite(self.hold_after_stale_s) and self.hold_after_stale_s >= 0):
-            raise ValueError(f"hold_after_stale_s must be >= 0, got {self.hold_after_stale_s!r}")
+        for name in ("hold_after_stale_s", "prestream_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if self.on_arrival not in ("hold", "land"):
             raise ValueError(f"on_arrival must be 'hold' or 'land', got {self.on_arrival!r}")
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from companion.autopilot import make_autopilot
 from companion.daemon import Daemon, DaemonParams, classify_mode, exit_code, sample_plan
 from companion.flightlog import FlightLog, read_flight_log
 from companion.link import events as ev
@@ -16,12 +17,13 @@ from companion.link.fake import FakeLink
 from companion.link.modes import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LOITER, px4_custom_mode
 from companion.perception import ObstacleScan, Perception
 from companion.planner import PlannerConfig, PlanResult, make_planner
-from companion.supervisor import Mode, Request, Setpoint, State, Supervisor, SupervisorParams
+from companion.supervisor import Mode, Setpoint, State, Supervisor, SupervisorParams
 from sim_bridge.lidar import LidarParams, cast_scan
 
 CYL = np.array([[4.0, 0.6, 0.5]])
 LIDAR = LidarParams(beams=72, range_max_m=10.0)
 GOAL = np.array([8.0, 0.0, -1.5])
+MAV_CMD_DO_SET_MODE = 176
 
 
 class Clock:
@@ -30,24 +32,6 @@ class Clock:
 
     def __call__(self) -> float:
         return self.t
-
-
-class RecordingAutopilot:
-    """Test double of an adapter: records requests, forwards velocities to the FakeLink."""
-
-    def __init__(self, link: FakeLink) -> None:
-        self.link = link
-        self.requests: list[Request] = []
-        self.released: list[bool] = []
-
-    def request(self, req: Request, takeoff_alt_m: float) -> None:
-        self.requests.append(req)
-
-    def send_velocity(self, vel_ned_m_s, yaw_rate_rad_s):
-        self.link.send_velocity_ned(vel_ned_m_s, yaw_rate_rad_s)
-
-    def release(self, land: bool) -> None:
-        self.released.append(land)
 
 
 def status(t, offboard=True, hold=False):
@@ -64,7 +48,6 @@ class Rig:
     def __init__(self, params: SupervisorParams | None = None, planner=None, tmp_path=None):
         self.clock = Clock()
         self.link = FakeLink("px4", clock=self.clock)
-        self.ap = RecordingAutopilot(self.link)
         self.pos = np.array([0.0, 0.0, -1.5])
         self.vel = np.zeros(3)
         self.offboard = True
@@ -73,7 +56,7 @@ class Rig:
         cfg = PlannerConfig(kind="scp").with_changes(
             mppi={"num_samples": 30}, dynamics={"horizon_steps": 60, "dt_s": 0.05})
         self.daemon = Daemon(
-            self.link, self.ap,
+            self.link, lambda kind: make_autopilot(self.link, kind, clock=self.clock),
             planner or make_planner(cfg, np.random.default_rng(3)),
             Perception(), Supervisor(params or SupervisorParams()), GOAL,
             DaemonParams(planner_thread=False, planner_hz=10.0),
@@ -112,10 +95,12 @@ def test_flies_to_goal_around_obstacle(tmp_path):
     rig = Rig(tmp_path=tmp_path)
     d = rig.run_until(lambda d: d.done, max_s=25.0)
     assert d.state is State.ARRIVED and d.exit_reason == "reached"
-    rig.daemon.shutdown("reached")
-    assert rig.ap.released == [False]
+    rig.daemon.shutdown("reached", release_wait_s=0.0)
     last = rig.link.velocities()[-1].fields["vel_ned_m_s"]
     assert last == (0.0, 0.0, 0.0)
+    hold = rig.link.commands()[-1].fields
+    assert hold["command"] == MAV_CMD_DO_SET_MODE
+    assert hold["params"][1:3] == (PX4_MAIN_AUTO, PX4_SUB_LOITER)
     s = rig.daemon.summary("reached")
     assert s["reached"] and s["exit_code"] == 0 and s["path_length_m"] > 7.5
     assert 0.0 < s["min_clearance_m"] < 5.0 and s["planner_hz_median"] > 5
@@ -141,10 +126,12 @@ def test_pilot_takeover_stops_setpoints_within_one_tick():
     d = rig.step()
     assert d.state is State.PILOT and d.done
     assert len(rig.link.velocities()) == n_before
-    rig.daemon.shutdown("pilot_takeover")
+    n_commands = len(rig.link.commands())
+    rig.daemon.shutdown("pilot_takeover", release_wait_s=0.0)
     for _ in range(10):
         rig.step()
-    assert len(rig.link.velocities()) == n_before and rig.ap.released == []
+    assert len(rig.link.velocities()) == n_before
+    assert len(rig.link.commands()) == n_commands
 
 
 def test_scan_dropout_brakes_then_resumes():
@@ -202,7 +189,9 @@ def test_stale_odometry_then_hold_request():
     rig.link.inject = lambda *e: FakeLink.inject(
         rig.link, *[x for x in e if not isinstance(x, ev.Odometry)])
     d = rig.run_until(lambda d: d.state is State.HOLDING, max_s=2.0)
-    assert Request.HOLD in rig.ap.requests and d.setpoint is Setpoint.ZERO
+    modes = [m.fields["params"][1:3] for m in rig.link.commands()
+             if m.fields["command"] == MAV_CMD_DO_SET_MODE]
+    assert (PX4_MAIN_AUTO, PX4_SUB_LOITER) in modes and d.setpoint is Setpoint.ZERO
 
 
 def test_helpers():

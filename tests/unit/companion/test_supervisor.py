@@ -279,7 +279,7 @@ def test_every_transition_is_logged_at_warning(caplog):
 
 def test_params_validation_names_the_field():
     with pytest.raises(ValueError, match="prestream_s"):
-        SupervisorParams(prestream_s=0)
+        SupervisorParams(prestream_s=-1)
     with pytest.raises(ValueError, match="on_arrival"):
         SupervisorParams(on_arrival="crash")
     with pytest.raises(ValueError, match="alt_min_m"):
