@@ -1,0 +1,232 @@
+"""``scp-sim``: run the simulated autopilot, make worlds, or proxy a real autopilot.
+
+    scp-sim --world forest_b --autopilot px4 --connect udpout:127.0.0.1:14540 [--gcs URL]
+            [--speed F] [--seed N] [--record FILE] [--boot-time S] [--duration S]
+            [--lidar-sectors N] [--lidar-fine] [faults ...]
+    scp-sim world --random --seed N --out FILE | --show NAME
+    scp-sim proxy --world FILE --autopilot-url URL --companion-url URL [--record FILE]
+
+The only module that prints; wrong flags are argparse errors (exit 2), start-up problems a
+one-line message (exit 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.faults import FaultConfigError, FaultParams
+from sim_bridge.world_cli import add_world_parser, run_world
+
+log = logging.getLogger("sim_bridge")
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text!r}")
+    return v
+
+
+def _non_negative(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be finite and >= 0, got {text!r}")
+    return v
+
+
+def _window(text: str) -> tuple[float, float]:
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected AT_S:DURATION_S, got {text!r}")
+    return _non_negative(parts[0]), _non_negative(parts[1])
+
+
+def _sectors(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 1 <= v <= 72:
+        raise argparse.ArgumentTypeError(f"must be in [1, 72], got {v}")
+    return v
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--log-level", default="INFO",
+                   choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="logging level")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="scp-sim",
+        description="Simulated PX4 / ArduPilot multicopter in a cylinder forest over MAVLink 2.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="{world,proxy}")
+    add_world_parser(sub)
+    _add_proxy_parser(sub)
+    p.add_argument("--world", default="forest_b", help="world name or YAML path")
+    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    p.add_argument("--connect", metavar="URL",
+                   help="companion link, e.g. udpout:127.0.0.1:14540, udpin:0.0.0.0:14540, "
+                        "tcp:127.0.0.1:5760")
+    p.add_argument("--gcs", metavar="URL", help="ground-station / pilot link (like SITL 14550)")
+    p.add_argument("--speed", type=_positive, default=1.0,
+                   help="sim time runs FACTOR x wall time (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (LiDAR noise, faults)")
+    p.add_argument("--record", metavar="FILE", help="write the FlightRecord JSON at exit")
+    p.add_argument("--boot-time", type=_non_negative, metavar="S",
+                   help="sim seconds until EKF/GPS are ready (default px4 5, ardupilot 40)")
+    p.add_argument("--duration", type=_positive, metavar="S",
+                   help="stop after S sim seconds (default: run until SIGINT/SIGTERM)")
+    p.add_argument("--lidar-sectors", type=_sectors, default=72,
+                   help="OBSTACLE_DISTANCE sectors per message (default 72 x 5 deg)")
+    p.add_argument("--lidar-fine", action="store_true",
+                   help="4 messages per revolution (increment_f, angle_offset 0/90/180/270)")
+    p.add_argument("--lidar-rate", type=_positive, default=10.0, metavar="HZ")
+    p.add_argument("--lidar-noise", type=_non_negative, default=0.0, metavar="STD_M")
+    f = p.add_argument_group("faults (times in sim seconds)")
+    f.add_argument("--faults", metavar="YAML", help="fault file (keys of FaultParams)")
+    f.add_argument("--loss-pct", type=_non_negative, help="packet loss, percent, both ways")
+    f.add_argument("--latency-ms", type=_non_negative, help="added outgoing latency")
+    f.add_argument("--lidar-dropout", type=_non_negative, metavar="P",
+                   help="probability a LiDAR revolution is not sent")
+    f.add_argument("--odom-freeze", type=_window, metavar="AT:DUR")
+    f.add_argument("--nan-burst", type=_window, metavar="AT:DUR")
+    f.add_argument("--link-drop", type=_window, metavar="AT:DUR")
+    _add_common(p)
+    return p
+
+
+def _add_proxy_parser(sub: argparse._SubParsersAction) -> None:
+    q = sub.add_parser("proxy", help="virtual forest between a real autopilot and the companion",
+                       description="Forward MAVLink unchanged between an autopilot and the "
+                                   "companion, adding OBSTACLE_DISTANCE cast from a world.")
+    q.add_argument("--world", required=True, help="world name or YAML path")
+    q.add_argument("--autopilot-url", required=True, metavar="URL")
+    q.add_argument("--companion-url", required=True, metavar="URL")
+    q.add_argument("--record", metavar="FILE")
+    q.add_argument("--lidar-sectors", type=_sectors, default=72)
+    q.add_argument("--lidar-fine", action="store_true")
+    q.add_argument("--lidar-rate", type=_positive, default=10.0, metavar="HZ")
+    q.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+    q.add_argument("--seed", type=int, default=0)
+    _add_common(q)
+
+
+def _fault_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> FaultParams:
+    base = FaultParams.from_yaml(args.faults) if args.faults else FaultParams()
+    over = base.__dict__.copy()
+    for flag, key in (("loss_pct", "loss_pct"), ("latency_ms", "latency_ms"),
+                      ("lidar_dropout", "lidar_dropout_prob")):
+        if getattr(args, flag) is not None:
+            over[key] = getattr(args, flag)
+    for flag, prefix in (("odom_freeze", "odom_freeze"), ("nan_burst", "nan"),
+                         ("link_drop", "link_drop")):
+        win = getattr(args, flag)
+        if win is not None:
+            over[f"{prefix}_at_s"], over[f"{prefix}_s"] = win
+    try:
+        return FaultParams(**over)
+    except ValueError as exc:
+        parser.error(str(exc))
+        raise
+
+
+def _install_stop(stop) -> None:
+    def handler(signum, frame):
+        log.warning("signal %d: stopping", signum)
+        stop()
+    signal.signal(signal.SIGTERM, handler)
+
+
+def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from sim_bridge.ardupilot import ArduPilot, ardupilot_params
+    from sim_bridge.bridge import Bridge, BridgeParams, Link, open_link
+    from sim_bridge.faults import Faults
+    from sim_bridge.lidar import LidarParams
+    from sim_bridge.px4 import Px4, px4_params
+    from sim_bridge.sim import SimParams, Simulation
+    from sim_bridge.vehicle import VehicleParams
+    from sim_bridge.world import WorldError, load_world
+
+    if not args.connect:
+        parser.error("--connect URL is required (e.g. udpout:127.0.0.1:14540)")
+    faults_p = _fault_params(args, parser)
+    if args.lidar_dropout is not None and args.lidar_dropout > 1:
+        parser.error("--lidar-dropout must be in [0, 1]")
+    try:
+        world = load_world(args.world)
+    except WorldError as exc:
+        print(f"scp-sim: {exc}", file=sys.stderr)
+        return 1
+    px4 = args.autopilot == "px4"
+    vehicle = VehicleParams(yaw_unset="hold" if px4 else "travel")
+    sim = Simulation(world, SimParams(vehicle=vehicle, lidar=LidarParams(
+        noise_std_m=args.lidar_noise), start_in_air=False),
+        rng=np.random.default_rng(args.seed))
+    if px4:
+        ap_params = px4_params() if args.boot_time is None else px4_params(args.boot_time)
+        autopilot = Px4(ap_params, sim)
+    else:
+        ap_params = (ardupilot_params() if args.boot_time is None
+                     else ardupilot_params(args.boot_time))
+        autopilot = ArduPilot(ap_params, sim)
+    try:
+        links = [Link("companion", open_link(args.connect))]
+        if args.gcs:
+            links.append(Link("gcs", open_link(args.gcs)))
+    except ValueError as exc:
+        print(f"scp-sim: {exc}", file=sys.stderr)
+        return 1
+    bridge = Bridge(sim, autopilot, links,
+                    BridgeParams(speed=args.speed, lidar_rate_hz=args.lidar_rate,
+                                 lidar_sectors=args.lidar_sectors, lidar_fine=args.lidar_fine),
+                    Faults(faults_p, np.random.default_rng(args.seed + 1)))
+    _install_stop(bridge.stop)
+    log.info("scp-sim world=%s autopilot=%s connect=%s gcs=%s boot_time_s=%.1f faults=%s",
+             world.name, args.autopilot, args.connect, args.gcs, ap_params.boot_time_s,
+             faults_p if faults_p.any else "none")
+    try:
+        bridge.run(args.duration)
+    except KeyboardInterrupt:
+        log.warning("interrupted: stopping")
+    finally:
+        bridge.close()
+        if args.record:
+            path = sim.record.to_json(Path(args.record))
+            log.info("record written to %s summary=%s", path, sim.record.summary())
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    try:
+        if args.command == "world":
+            return run_world(args)
+        if args.command == "proxy":
+            from sim_bridge.proxy import run_proxy
+            return run_proxy(args)
+        return run_sim(args, parser)
+    except FaultConfigError as exc:
+        print(f"scp-sim: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

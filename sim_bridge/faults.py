@@ -1,0 +1,138 @@
+"""Fault injection for the bridge: lossy / late / dropped links and misbehaving sensors.
+
+All times are simulation seconds since start (``--speed`` scales them with everything else).
+Windows are ``[at_s, at_s + duration_s)``; a duration of 0 disables the fault.
+
+- ``loss_pct``: each packet, in either direction, is dropped with this probability (percent).
+- ``latency_ms``: every outgoing packet is delayed by this much.
+- ``lidar_dropout_prob``: a whole OBSTACLE_DISTANCE revolution is not sent with this probability.
+- ``odom_freeze_at_s`` / ``odom_freeze_s``: the estimator hangs: LOCAL_POSITION_NED, ODOMETRY,
+  ATTITUDE and GLOBAL_POSITION_INT repeat the message captured when the window began
+  (same values, same timestamps).
+- ``nan_at_s`` / ``nan_s``: odometry messages carry NaN positions and velocities.
+- ``link_drop_at_s`` / ``link_drop_s``: nothing goes out and everything coming in is lost.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+ODOMETRY_MESSAGES = frozenset({"LOCAL_POSITION_NED", "ODOMETRY", "ATTITUDE",
+                               "GLOBAL_POSITION_INT"})
+
+
+class FaultConfigError(ValueError):
+    """A fault file or flag is wrong; the message names the file and key."""
+
+
+@dataclass(frozen=True)
+class FaultParams:
+    """Which faults to inject and when (see the module docstring)."""
+
+    loss_pct: float = 0.0
+    latency_ms: float = 0.0
+    lidar_dropout_prob: float = 0.0
+    odom_freeze_at_s: float = 0.0
+    odom_freeze_s: float = 0.0
+    nan_at_s: float = 0.0
+    nan_s: float = 0.0
+    link_drop_at_s: float = 0.0
+    link_drop_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"{f.name} must be a finite number, got {v!r}")
+            if v < 0:
+                raise ValueError(f"{f.name} must be >= 0, got {v}")
+        if self.loss_pct > 100.0:
+            raise ValueError(f"loss_pct must be in [0, 100], got {self.loss_pct}")
+        if self.lidar_dropout_prob > 1.0:
+            raise ValueError(f"lidar_dropout_prob must be in [0, 1], got {self.lidar_dropout_prob}")
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<dict>") -> FaultParams:
+        if not isinstance(data, dict):
+            raise FaultConfigError(f"{source}: expected a mapping of fault names to numbers")
+        known = {f.name for f in fields(cls)}
+        for key in data:
+            if key not in known:
+                raise FaultConfigError(
+                    f"{source}: unknown key {key!r} (known: {', '.join(sorted(known))})")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as exc:
+            raise FaultConfigError(f"{source}: {exc}") from exc
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> FaultParams:
+        p = Path(path)
+        try:
+            data = yaml.safe_load(p.read_text(encoding="utf-8"))
+        except (OSError, yaml.YAMLError) as exc:
+            raise FaultConfigError(f"{p}: cannot read fault file: {exc}") from exc
+        return cls.from_dict(data if data is not None else {}, str(p))
+
+    @property
+    def any(self) -> bool:
+        return any(getattr(self, f.name) for f in fields(self))
+
+
+def _in_window(now_s: float, at_s: float, duration_s: float) -> bool:
+    return duration_s > 0.0 and at_s <= now_s < at_s + duration_s
+
+
+class Faults:
+    """Decides, packet by packet, what the faults do; owns its seeded generator."""
+
+    def __init__(self, params: FaultParams, rng: np.random.Generator) -> None:
+        self.params = params
+        self.rng = rng
+        self._frozen: dict[str, Any] = {}
+        self.dropped_out = 0
+        self.dropped_in = 0
+
+    def link_down(self, now_s: float) -> bool:
+        p = self.params
+        return _in_window(now_s, p.link_drop_at_s, p.link_drop_s)
+
+    def _lost(self) -> bool:
+        return self.params.loss_pct > 0.0 and self.rng.random() * 100.0 < self.params.loss_pct
+
+    def drop_incoming(self, now_s: float) -> bool:
+        drop = self.link_down(now_s) or self._lost()
+        self.dropped_in += drop
+        return drop
+
+    def outgoing_delay_s(self, now_s: float) -> float | None:
+        """Delay for an outgoing packet, or None if it is lost."""
+        if self.link_down(now_s) or self._lost():
+            self.dropped_out += 1
+            return None
+        return self.params.latency_ms / 1000.0
+
+    def drop_scan(self) -> bool:
+        p = self.params.lidar_dropout_prob
+        return p > 0.0 and self.rng.random() < p
+
+    def odometry(self, msg: Any, now_s: float) -> Any:
+        """The odometry message actually sent: frozen copy, NaN-filled, or msg itself."""
+        kind = msg.get_type()
+        if kind not in ODOMETRY_MESSAGES:
+            return msg
+        p = self.params
+        if _in_window(now_s, p.odom_freeze_at_s, p.odom_freeze_s):
+            return self._frozen.setdefault(kind, msg)
+        self._frozen.pop(kind, None)
+        if _in_window(now_s, p.nan_at_s, p.nan_s) and kind != "ATTITUDE":
+            for name in ("x", "y", "z", "vx", "vy", "vz"):
+                if hasattr(msg, name) and isinstance(getattr(msg, name), float):
+                    setattr(msg, name, math.nan)
+        return msg
