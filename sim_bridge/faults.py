@@ -25,6 +25,7 @@ import yaml
 
 ODOMETRY_MESSAGES = frozenset({"LOCAL_POSITION_NED", "ODOMETRY", "ATTITUDE",
                                "GLOBAL_POSITION_INT"})
+_NAN_FIELDS = frozenset({"x", "y", "z", "vx", "vy", "vz"})
 
 
 class FaultConfigError(ValueError):
@@ -132,7 +133,7 @@ class Faults:
             return self._frozen.setdefault(kind, msg)
         self._frozen.pop(kind, None)
         if _in_window(now_s, p.nan_at_s, p.nan_s) and kind != "ATTITUDE":
-            for name in ("x", "y", "z", "vx", "vy", "vz"):
-                if hasattr(msg, name) and isinstance(getattr(msg, name), float):
+            for name, ftype in zip(msg.fieldnames, msg.fieldtypes, strict=True):
+                if name in _NAN_FIELDS and ftype == "float":
                     setattr(msg, name, math.nan)
         return msg

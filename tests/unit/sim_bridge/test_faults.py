@@ -1,0 +1,63 @@
+"""Fault injection decisions: validation, windows, loss rate, freeze and NaN bursts."""
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sim_bridge.faults import FaultConfigError, FaultParams, Faults
+
+MAV = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+
+def test_validation_names_the_parameter():
+    with pytest.raises(ValueError, match="loss_pct"):
+        FaultParams(loss_pct=120)
+    with pytest.raises(ValueError, match="latency_ms"):
+        FaultParams(latency_ms=-1)
+    with pytest.raises(FaultConfigError, match="unknown key 'los_pct'"):
+        FaultParams.from_dict({"los_pct": 5}, "f.yaml")
+
+
+def test_from_yaml(tmp_path):
+    f = tmp_path / "faults.yaml"
+    f.write_text("loss_pct: 10\nlink_drop_at_s: 3\nlink_drop_s: 2\n")
+    p = FaultParams.from_yaml(f)
+    assert p.loss_pct == 10 and p.link_drop_s == 2
+    f.write_text("loss_pct: [1\n")
+    with pytest.raises(FaultConfigError, match=r"faults\.yaml"):
+        FaultParams.from_yaml(f)
+
+
+def test_link_drop_window_and_loss_rate(rng):
+    fx = Faults(FaultParams(link_drop_at_s=2.0, link_drop_s=1.0), rng)
+    assert fx.outgoing_delay_s(1.99) == 0.0
+    assert fx.outgoing_delay_s(2.0) is None and fx.drop_incoming(2.5)
+    assert fx.outgoing_delay_s(3.0) == 0.0
+    lossy = Faults(FaultParams(loss_pct=30.0, latency_ms=50), rng)
+    out = [lossy.outgoing_delay_s(0.0) for _ in range(4000)]
+    share = sum(o is None for o in out) / len(out)
+    assert 0.27 < share < 0.33
+    assert {o for o in out if o is not None} == {0.05}
+
+
+def test_odometry_freeze_repeats_the_first_message_and_nan_burst(rng):
+    fx = Faults(FaultParams(odom_freeze_at_s=1.0, odom_freeze_s=1.0, nan_at_s=3.0, nan_s=0.5),
+                rng)
+    a = MAV.local_position_ned_encode(1000, 1.0, 2.0, -1.0, 0, 0, 0)
+    b = MAV.local_position_ned_encode(1500, 5.0, 2.0, -1.0, 0, 0, 0)
+    assert fx.odometry(a, 0.5) is a
+    assert fx.odometry(a, 1.0) is a and fx.odometry(b, 1.5) is a   # frozen
+    assert fx.odometry(b, 2.0) is b
+    c = fx.odometry(MAV.local_position_ned_encode(3100, 5.0, 2.0, -1.0, 0, 0, 0), 3.1)
+    assert math.isnan(c.x) and math.isnan(c.vz)
+    hb = MAV.heartbeat_encode(2, 12, 0, 0, 0)
+    assert fx.odometry(hb, 3.1) is hb
+
+
+def test_lidar_dropout_probability():
+    fx = Faults(FaultParams(lidar_dropout_prob=0.5), np.random.default_rng(1))
+    drops = sum(fx.drop_scan() for _ in range(2000))
+    assert 900 < drops < 1100
+    assert not Faults(FaultParams(), np.random.default_rng(1)).drop_scan()

@@ -1,0 +1,203 @@
+"""Autopilot personalities in-process (no sockets): HEARTBEAT encoding, ACK results, PX4
+offboard warm-up and loss failsafe, ArduPilot GUIDED 3 s timeout, frames, NaN setpoints."""
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sim_bridge import ardupilot, px4
+from sim_bridge.sim import SimParams, Simulation
+from sim_bridge.vehicle import VehicleParams
+from sim_bridge.world import World
+
+DT = 0.01
+VEL_ONLY = 0x0DC7
+VEL_YAW_RATE = 0x05C7
+GCS = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+
+
+def _world():
+    return World("empty", np.zeros((0, 3)), np.array([0.0, 0.0, 1.5]),
+                 np.array([18.0, 0.0, 1.5]))
+
+
+def _make(kind):
+    travel = kind == "ardupilot"
+    sim = Simulation(_world(), SimParams(vehicle=VehicleParams(
+        yaw_unset="travel" if travel else "hold"), start_in_air=False),
+        np.random.default_rng(0), yaw_rad=0.0)
+    if kind == "px4":
+        return px4.Px4(px4.px4_params(boot_time_s=0.5), sim)
+    return ardupilot.ArduPilot(ardupilot.ardupilot_params(boot_time_s=0.5), sim)
+
+
+def _msg(m):
+    """Round-trip through bytes so the message carries a real header (src system etc.)."""
+    buf = m.pack(GCS)
+    return mavlink.MAVLink(None).parse_char(buf)
+
+
+def _cmd(ap, command, *params, target=1):
+    p = list(params) + [0.0] * (7 - len(params))
+    return ap.handle(_msg(GCS.command_long_encode(target, 1, command, 0, *p)), ap.sim.time_s)
+
+
+def _ack(replies):
+    acks = [r.msg for r in replies if r.msg.get_type() == "COMMAND_ACK"]
+    assert len(acks) == 1
+    return acks[0]
+
+
+def _run(ap, seconds, every=None):
+    for i in range(round(seconds / DT)):
+        if every is not None:
+            every(i)
+        now = ap.sim.time_s
+        ap.update(now)
+        vel, rate = ap.control(now)
+        ap.sim.step(DT, vel, rate)
+        ap.take_pending()
+
+
+def _vel_sp(ap, vn, ve, vd, mask=VEL_ONLY, frame=1, yaw_rate=0.0, target=1):
+    m = GCS.set_position_target_local_ned_encode(0, target, 1, frame, mask, 0, 0, 0, vn, ve, vd,
+                                                 0, 0, 0, 0, yaw_rate)
+    return ap.handle(_msg(m), ap.sim.time_s)
+
+
+def _airborne(ap, alt=2.0):
+    _run(ap, 0.6)  # boot
+    if ap.name == "ardupilot":
+        assert _ack(_cmd(ap, 176, 1, ardupilot.GUIDED)).result == 0
+    assert _ack(_cmd(ap, 400, 1)).result == 0
+    p7 = math.nan if ap.name == "px4" else alt
+    assert _ack(_cmd(ap, 22, 0, 0, 0, 0, 0, 0, p7)).result == 0
+    _run(ap, 6.0)
+    assert ap.sim.vehicle.state.value == "flying"
+
+
+def test_px4_heartbeat_encoding_and_boot_health():
+    ap = _make("px4")
+    hb = ap.build(0, 0.0)
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.type == mavlink.MAV_TYPE_QUADROTOR
+    assert hb.custom_mode == (4 << 16) | (3 << 24)  # AUTO.LOITER
+    assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    st = ap.build(1, 0.0)
+    assert not st.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert _ack(_cmd(ap, 400, 1)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    _run(ap, 0.6)
+    st = ap.build(1, ap.sim.time_s)
+    assert st.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert st.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    ack = _ack(_cmd(ap, 400, 1))
+    assert ack.result == 0 and ack.target_system == 255 and ack.target_component == 190
+    assert ap.build(0, ap.sim.time_s).base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_px4_offboard_needs_a_second_of_setpoints_then_fails_over():
+    ap = _make("px4")
+    _airborne(ap)
+    assert ap.mode == px4.HOLD
+    _vel_sp(ap, 1.0, 0, 0)
+    assert _ack(_cmd(ap, 176, 129, 6)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    _run(ap, 1.2, every=lambda i: i % 5 == 0 and _vel_sp(ap, 1.0, 0.0, 0.0))
+    assert _ack(_cmd(ap, 176, 129, 6)).result == 0
+    assert ap.build(0, ap.sim.time_s).custom_mode == 6 << 16
+    n0 = ap.sim.vehicle.pos_ned_m[0]
+    _run(ap, 2.0, every=lambda i: i % 5 == 0 and _vel_sp(ap, 1.0, 0.0, 0.0))
+    assert ap.sim.vehicle.pos_ned_m[0] - n0 > 1.2
+    assert ap.mode == px4.OFFBOARD
+    _run(ap, 0.9)
+    assert ap.mode == px4.OFFBOARD  # holds the last setpoint within COM_OF_LOSS_T
+    _run(ap, 0.2)
+    assert ap.mode == px4.POSCTL
+    _run(ap, 2.0)
+    assert np.linalg.norm(ap.sim.vehicle.vel_ned_m_s) < 0.05
+
+
+def test_px4_rejects_frames_other_than_1_and_8_and_nan():
+    ap = _make("px4")
+    _airborne(ap)
+    _vel_sp(ap, 1.0, 0, 0, frame=12)
+    _vel_sp(ap, math.nan, 0, 0)
+    assert ap.counters.bad_frame_setpoints == 1 and ap.counters.nan_setpoints == 1
+    assert ap.setpoint is None
+    # NaN in an ignored field is fine: position is masked out by 0x0DC7
+    m = GCS.set_position_target_local_ned_encode(0, 1, 1, 1, VEL_ONLY, math.nan, math.nan,
+                                                 math.nan, 0.5, 0, 0, 0, 0, 0, 0, 0)
+    ap.handle(_msg(m), ap.sim.time_s)
+    assert ap.setpoint is not None and ap.setpoint.vel_ned_m_s[0] == 0.5
+
+
+def test_ardupilot_guided_keeps_velocity_3s_then_brakes_and_faces_travel():
+    ap = _make("ardupilot")
+    hb = ap.build(0, 0.0)
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0
+    assert ap.intervals_s == {0: 1.0}  # nothing but HEARTBEAT until asked
+    assert _ack(_cmd(ap, 511, 331, 100000)).result == mavlink.MAV_RESULT_DENIED
+    assert _ack(_cmd(ap, 511, 32, 100000)).result == 0 and ap.intervals_s[32] == 0.1
+    _airborne(ap)
+    assert ap.mode == ardupilot.GUIDED
+    _vel_sp(ap, 0.0, 1.0, 0.0)   # east, yaw and yaw rate ignored
+    _run(ap, 2.9)
+    v = ap.sim.vehicle
+    assert v.vel_ned_m_s[1] > 0.9
+    assert v.yaw_rad == pytest.approx(math.pi / 2, abs=0.05)  # nose into travel
+    _run(ap, 1.5)
+    assert np.linalg.norm(v.vel_ned_m_s) < 0.2
+    _run(ap, 2.0)
+    assert np.linalg.norm(v.vel_ned_m_s) < 0.02
+
+
+def test_ardupilot_unsupported_frame_means_stop_and_yaw_rate_controls_heading():
+    ap = _make("ardupilot")
+    _airborne(ap)
+    _run(ap, 1.5, every=lambda i: i % 10 == 0 and _vel_sp(ap, 1.0, 0, 0, mask=VEL_YAW_RATE,
+                                                           yaw_rate=0.5))
+    v = ap.sim.vehicle
+    assert v.vel_ned_m_s[0] > 0.8 and v.yaw_rad == pytest.approx(0.75, abs=0.1)
+    _vel_sp(ap, 1.0, 0, 0, frame=12)
+    _run(ap, 2.0)
+    assert np.linalg.norm(v.vel_ned_m_s) < 0.05
+    assert ap.counters.bad_frame_setpoints == 1
+
+
+def test_ardupilot_takeoff_only_in_guided_and_set_mode_acked_as_11():
+    ap = _make("ardupilot")
+    assert _ack(_cmd(ap, 176, 1, ardupilot.GUIDED)).result == mavlink.MAV_RESULT_FAILED  # no EKF
+    _run(ap, 0.6)
+    assert _ack(_cmd(ap, 400, 1)).result == 0
+    assert _ack(_cmd(ap, 22, 0, 0, 0, 0, 0, 0, 2.0)).result == mavlink.MAV_RESULT_FAILED
+    replies = ap.handle(_msg(GCS.set_mode_encode(1, 1, ardupilot.GUIDED)), ap.sim.time_s)
+    ack = _ack(replies)
+    assert ack.command == 11 and ack.result == 0 and ap.mode == ardupilot.GUIDED
+    assert _ack(_cmd(ap, 176, 1, 99)).result == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_commands_for_other_systems_are_ignored_and_unknown_ones_unsupported():
+    ap = _make("px4")
+    assert _cmd(ap, 400, 1, target=7) == []
+    assert ap.counters.foreign_target == 1
+    assert _ack(_cmd(ap, 31337)).result == mavlink.MAV_RESULT_UNSUPPORTED
+    rep = _cmd(ap, 512, 148)
+    assert _ack(rep).result == 0
+    assert [r.msg.get_type() for r in rep][1] == "AUTOPILOT_VERSION"
+    assert _ack(_cmd(ap, 512, math.inf)).result == mavlink.MAV_RESULT_DENIED
+    _run(ap, 0.6)
+    rep = _cmd(ap, 512, 242)
+    home = next(r.msg for r in rep if r.msg.get_type() == "HOME_POSITION")
+    assert home.latitude == round(47.397742e7)
+
+
+def test_px4_land_disarms_and_extended_sys_state():
+    ap = _make("px4")
+    _airborne(ap)
+    assert ap.build(245, ap.sim.time_s).landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+    assert _ack(_cmd(ap, 400, 0)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # in air
+    assert _ack(_cmd(ap, 21)).result == 0 and ap.mode == px4.LAND
+    _run(ap, 6.0)
+    assert not ap.armed
+    assert ap.build(245, ap.sim.time_s).landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
