@@ -67,6 +67,18 @@ class PerceptionParams:
         _non_negative("see_through_margin_m", self.see_through_margin_m)
 
 
+def _finite_pose(pos_ned_m: object, yaw_rad: object) -> tuple[np.ndarray, float] | None:
+    """(pos (3,), yaw) as floats if both are finite numbers of the right shape, else None."""
+    try:
+        pos = np.asarray(pos_ned_m, dtype=np.float64)
+        yaw = float(yaw_rad)
+    except (TypeError, ValueError):
+        return None
+    if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw):
+        return None
+    return pos, yaw
+
+
 def min_clearance_raw(scan: ObstacleScan) -> float:
     """Nearest finite hit of a raw scan in metres: inf if no beam hit, nan if all unknown.
 
@@ -120,12 +132,15 @@ class Perception:
     def add_scan(self, scan: ObstacleScan, pos_ned_m: np.ndarray, yaw_rad: float) -> bool:
         """Add a scan taken at pose (pos_ned_m (3,), yaw_rad); False (counted) if rejected.
 
-        A scan older than the latest accepted one is rejected ("out_of_order"), as is a
-        non-finite pose ("pose").
+        A scan older than the latest accepted one is rejected ("out_of_order"), as are a
+        non-finite pose ("pose") and anything that is not an ObstacleScan ("not_a_scan").
         """
-        pos = np.asarray(pos_ned_m, dtype=np.float64)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)) or not math.isfinite(yaw_rad):
-            self.note_rejected(ScanRejected("pose", f"pose not finite: {pos_ned_m!r}, {yaw_rad}"))
+        if not isinstance(scan, ObstacleScan):
+            self.note_rejected(ScanRejected("not_a_scan", f"expected ObstacleScan, got {scan!r}"))
+            return False
+        pose = _finite_pose(pos_ned_m, yaw_rad)
+        if pose is None:
+            self.note_rejected(ScanRejected("pose", f"pose not finite: {pos_ned_m!r}, {yaw_rad!r}"))
             return False
         if self._latest is not None and scan.time_s < self._latest.time_s:
             self.note_rejected(
@@ -134,14 +149,15 @@ class Perception:
                 )
             )
             return False
+        pos, yaw = pose
         self._memory.forget_seen_through(
             pos[:2],
-            scan_bearings_ned_rad(scan, yaw_rad),
+            scan_bearings_ned_rad(scan, yaw),
             scan.ranges_m,
             self.params.see_through_margin_m,
         )
         points = scan_to_points_ne(
-            scan, pos, yaw_rad, self.params.shadow_depth_m, self.params.grid_resolution_m
+            scan, pos, yaw, self.params.shadow_depth_m, self.params.grid_resolution_m
         )
         self._memory.add(points, scan.time_s)
         self._latest = scan

@@ -153,11 +153,18 @@ def test_rejections_are_counted_not_raised():
     scan = ObstacleScan(1.0, [0.0], [2.0], "north", 0.1, 10.0)
     assert not perception.add_scan(scan, np.array([np.nan, 0.0, 0.0]), 0.0)
     assert not perception.add_scan(scan, np.zeros(3), math.nan)
+    assert not perception.add_scan(scan, "north", None)
     assert perception.add_scan(scan, np.zeros(3), 0.0)
     older = ObstacleScan(0.5, [0.0], [2.0], "north", 0.1, 10.0)
     assert not perception.add_scan(older, np.zeros(3), 0.0)
+    assert not perception.add_scan(None, np.zeros(3), 0.0)
     perception.note_rejected(ScanRejected("increment_zero", "increment and increment_f are 0"))
-    assert perception.rejected_counts == {"pose": 2, "out_of_order": 1, "increment_zero": 1}
+    assert perception.rejected_counts == {
+        "pose": 3,
+        "out_of_order": 1,
+        "not_a_scan": 1,
+        "increment_zero": 1,
+    }
     assert perception.latest_scan is scan
 
 
