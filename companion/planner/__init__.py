@@ -1,1 +1,59 @@
-"""SCP-MPPI and baselines: pure numpy/scipy, no MAVLink, no simulator."""
+"""SCP-MPPI and baselines: pure numpy/scipy, no MAVLink, no simulator.
+
+    planner = make_planner(PlannerConfig(kind="scp_svgd"), np.random.default_rng(0))
+    result = planner.plan(PlannerState(pos, vel), goal_ned_m, CylinderDistance(cylinders))
+    ... fly result.controls_ned_m_s[0] for one period ...
+    planner.shift(period_s)
+
+Modules: params (parameter dataclasses), dynamics (linear point mass), spline (T x M matrix),
+cost (the paper's terms), obstacles (distance interface, cylinders, scan field), svgd, mppi
+(the shared loop, vanilla MPPI), scp (SCP-MPPI with and without SVGD).
+"""
+
+import numpy as np
+
+from companion.planner.mppi import MppiPlanner
+from companion.planner.obstacles import CylinderDistance, ObstacleDistance, ScanDistanceField
+from companion.planner.params import (
+    CostParams,
+    DynamicsParams,
+    MppiParams,
+    PlannerConfig,
+    ScpParams,
+    SvgdParams,
+)
+from companion.planner.scp import ScpPlanner, ScpSvgdPlanner
+from companion.planner.types import PlannerState, PlanResult
+
+Planner = MppiPlanner  # the common interface: plan(), shift(), reset()
+
+_KINDS: dict[str, type[MppiPlanner]] = {
+    "mppi": MppiPlanner,
+    "scp": ScpPlanner,
+    "scp_svgd": ScpSvgdPlanner,
+}
+
+
+def make_planner(config: PlannerConfig, rng: np.random.Generator) -> Planner:
+    """The planner named by ``config.kind``, drawing its samples from ``rng``."""
+    return _KINDS[config.kind](config, rng)
+
+
+__all__ = [
+    "CostParams",
+    "CylinderDistance",
+    "DynamicsParams",
+    "MppiParams",
+    "MppiPlanner",
+    "ObstacleDistance",
+    "PlanResult",
+    "Planner",
+    "PlannerConfig",
+    "PlannerState",
+    "ScanDistanceField",
+    "ScpParams",
+    "ScpPlanner",
+    "ScpSvgdPlanner",
+    "SvgdParams",
+    "make_planner",
+]

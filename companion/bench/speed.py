@@ -1,0 +1,177 @@
+"""`scp-bench speed`: median wall time of one planner step, single thread.
+
+Every planner runs warm-started steps from a fixed pose in a fixed forest, once against the
+exact cylinders and once against a distance field built from a 360-beam scan (exact ray cast
+from the same pose, computed here). The field is built once; its build time is reported on
+its own line. Thread pools must be limited to one thread before numpy is imported: the
+``scp-bench`` entry point (companion/cli/bench.py) sets OMP/OPENBLAS/MKL_NUM_THREADS=1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from companion.planner import (
+    CylinderDistance,
+    ObstacleDistance,
+    PlannerConfig,
+    PlannerState,
+    ScanDistanceField,
+    make_planner,
+)
+
+BEAMS = 360
+RANGE_MAX_M = 12.0
+START_NED_M = np.array([0.0, 0.0, -2.0])
+GOAL_NED_M = np.array([25.0, 0.0, -2.0])
+
+
+def forest_cylinders(seed: int = 7, count: int = 40) -> np.ndarray:
+    """A fixed forest (count, 3) [north_m, east_m, radius_m], clear within 2 m of the start."""
+    rng = np.random.default_rng(seed)
+    trees = []
+    while len(trees) < count:
+        north, east = rng.uniform(-5.0, 25.0), rng.uniform(-12.0, 12.0)
+        if np.hypot(north, east) > 2.0:
+            trees.append((north, east, rng.uniform(0.3, 0.6)))
+    return np.array(trees)
+
+
+def ray_cast_points_ne(
+    cylinders: np.ndarray,
+    pos_ne_m: np.ndarray,
+    beams: int = BEAMS,
+    range_max_m: float = RANGE_MAX_M,
+) -> np.ndarray:
+    """Exact hit points (P, 2) of ``beams`` evenly spread horizontal rays against cylinders."""
+    angles = np.arange(beams) * (2 * np.pi / beams)
+    ray = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (B, 2) north/east unit vectors
+    rel = cylinders[None, :, :2] - pos_ne_m[None, None, :]  # (1, N, 2)
+    along = np.einsum("bj,bnj->bn", ray, np.broadcast_to(rel, (beams, *rel.shape[1:])))
+    perp2 = np.einsum("nj,nj->n", rel[0], rel[0])[None, :] - along * along
+    half_chord2 = cylinders[None, :, 2] ** 2 - perp2
+    hit = half_chord2 >= 0
+    entry = np.where(hit, along - np.sqrt(np.maximum(half_chord2, 0.0)), np.inf)
+    entry = np.where(entry >= 0, entry, np.inf)
+    rng_m = entry.min(axis=1)  # (B,)
+    seen = rng_m <= range_max_m
+    return pos_ne_m[None, :] + ray[seen] * rng_m[seen, None]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One row of the table."""
+
+    label: str
+    config: PlannerConfig
+
+
+def cases() -> list[Case]:
+    """The planners and settings the issue asks for."""
+    base = PlannerConfig()
+    rows = []
+    for K in (50, 1000):
+        rows.append(
+            Case(f"MPPI K={K} T=150", base.with_changes(kind="mppi", mppi={"num_samples": K}))
+        )
+    for K in (50, 1000):
+        rows.append(
+            Case(f"SCP w/o SVGD K={K} M=4", base.with_changes(kind="scp", mppi={"num_samples": K}))
+        )
+    for gradient in ("numeric", "analytic"):
+        for L in (1, 3, 5):
+            rows.append(
+                Case(
+                    f"SCP-MPPI K=50 M=4 L={L} {gradient}",
+                    base.with_changes(
+                        kind="scp_svgd",
+                        mppi={"num_samples": 50},
+                        svgd={"iterations": L, "gradient": gradient},
+                    ),
+                )
+            )
+    return rows
+
+
+def time_case(config: PlannerConfig, distances: ObstacleDistance, repeats: int) -> list[float]:
+    """Seconds per warm-started plan() call, ``repeats`` calls after 3 warm-up calls."""
+    planner = make_planner(config, np.random.default_rng(0))
+    state = PlannerState(START_NED_M, np.zeros(3))
+    times = []
+    for i in range(repeats + 3):
+        t0 = time.perf_counter()
+        planner.plan(state, GOAL_NED_M, distances)
+        elapsed = time.perf_counter() - t0
+        planner.shift(0.1)
+        if i >= 3:
+            times.append(elapsed)
+    return times
+
+
+def run(repeats: int) -> dict:
+    """All rows as a dict: field build time and, per case and obstacle model, median ms and Hz."""
+    cylinders = forest_cylinders()
+    points = ray_cast_points_ne(cylinders, START_NED_M[:2])
+    builds = []
+    for _ in range(max(repeats // 3, 3)):
+        t0 = time.perf_counter()
+        field = ScanDistanceField.from_points(points, START_NED_M[:2])
+        builds.append(time.perf_counter() - t0)
+    models = {"cylinders": CylinderDistance(cylinders), "scan_field": field}
+    rows = []
+    for case in cases():
+        row = {"planner": case.label}
+        for name, distances in models.items():
+            med = float(np.median(time_case(case.config, distances, repeats)))
+            row[f"{name}_ms"] = round(med * 1e3, 3)
+            row[f"{name}_hz"] = round(1.0 / med, 1)
+        rows.append(row)
+    return {
+        "repeats": repeats,
+        "cylinders": len(cylinders),
+        "scan_points": len(points),
+        "field_build_ms": round(float(np.median(builds)) * 1e3, 3),
+        "rows": rows,
+    }
+
+
+def format_table(result: dict) -> str:
+    head = f"{'planner':36s} {'cyl ms':>8s} {'cyl Hz':>8s} {'scan ms':>8s} {'scan Hz':>8s}"
+    lines = [
+        f"median of {result['repeats']} steps, single thread; {result['cylinders']} cylinders; "
+        f"scan field from {result['scan_points']} points built in {result['field_build_ms']} ms",
+        head,
+        "-" * len(head),
+    ]
+    for r in result["rows"]:
+        lines.append(
+            f"{r['planner']:36s} {r['cylinders_ms']:8.2f} {r['cylinders_hz']:8.1f} "
+            f"{r['scan_field_ms']:8.2f} {r['scan_field_hz']:8.1f}"
+        )
+    return "\n".join(lines)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", type=Path, help="also write the table to this JSON file")
+    parser.add_argument("--repeats", type=int, default=30, help="timed steps per row (>= 1)")
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.repeats < 1:
+        print(f"scp-bench speed: --repeats must be >= 1, got {args.repeats}")
+        return 2
+    result = run(args.repeats)
+    print(format_table(result))
+    if args.json is not None:
+        try:
+            args.json.write_text(json.dumps(result, indent=2) + "\n")
+        except OSError as exc:
+            print(f"scp-bench speed: cannot write {args.json}: {exc}")
+            return 2
+    return 0

@@ -1,0 +1,62 @@
+"""`scp-bench`: benchmarks and experiments.
+
+    scp-bench speed [--json FILE] [--repeats N]   median planner step time, single thread
+    scp-bench table ...                           experiment table (companion.bench.table)
+
+Numerical thread pools are limited to one thread here, before numpy is first imported, so the
+speed numbers are single-thread numbers (threadpoolctl is not a dependency).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
+
+
+def _table_module():
+    """companion.bench.table, written separately; None when it is not installed yet."""
+    try:
+        return importlib.import_module("companion.bench.table")
+    except ModuleNotFoundError as exc:
+        if exc.name != "companion.bench.table":
+            raise
+        return None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from companion.bench import speed
+
+    parser = argparse.ArgumentParser(prog="scp-bench", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    speed_parser = sub.add_parser("speed", help="median ms per planner step, single thread")
+    speed.add_arguments(speed_parser)
+    speed_parser.set_defaults(run=speed.main)
+    table_parser = sub.add_parser("table", help="experiment table (companion.bench.table)")
+    table = _table_module()
+    if table is not None:
+        table.add_arguments(table_parser)
+        table_parser.set_defaults(run=table.main)
+    else:
+        table_parser.set_defaults(run=None)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if args.run is None:
+        print("scp-bench table: companion.bench.table is not available in this checkout yet")
+        return 2
+    if extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    return int(args.run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

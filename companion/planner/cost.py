@@ -1,0 +1,112 @@
+"""The paper's trajectory cost, one small function per term, and its analytic gradient.
+
+S_k = sum_t [dx' Q dx + 0.5 u' R u + w_d / d + C(u)] + collision_cost * #(d <= r_collision)
+
+The sum runs over the T predicted states x_1..x_T that follow the T controls u_0..u_{T-1}
+(the paper writes x_0..x_{T-1}; x_0 is the measured state, common to every sample, so this
+index shift only makes every control count). Arrays: pos (..., T+1, 3), ctrl (..., T, 3),
+d (..., T) = distance at pos[..., 1:, :]. Each term returns (...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.planner.obstacles import ObstacleDistance
+from companion.planner.params import CostParams
+
+
+def goal_cost(pos: np.ndarray, goal_ned_m: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """sum_t dx' Q dx with Q = diag(q); pos (..., T+1, 3)."""
+    dx = pos[..., 1:, :] - goal_ned_m
+    return ((dx * dx) @ q).sum(axis=-1)
+
+
+def control_cost(ctrl: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """sum_t 0.5 u' R u with R = diag(r); ctrl (..., T, 3)."""
+    return 0.5 * ((ctrl * ctrl) @ r).sum(axis=-1)
+
+
+def speed_cost(ctrl: np.ndarray, speed_max_m_s: float, w_v: float) -> np.ndarray:
+    """sum_t C(u): 1 + w_v (|u| - |u_max|) where |u| > |u_max|, else 0."""
+    return speed_cost_from_speed(np.linalg.norm(ctrl, axis=-1), speed_max_m_s, w_v)
+
+
+def speed_cost_from_speed(speed_m_s: np.ndarray, speed_max_m_s: float, w_v: float) -> np.ndarray:
+    """sum_t C(u) given |u_t|: speed (..., T) -> (...)."""
+    excess = speed_m_s - speed_max_m_s
+    return np.where(excess > 0, 1.0 + w_v * excess, 0.0).sum(axis=-1)
+
+
+def obstacle_cost(d: np.ndarray, w_d: float, min_distance_m: float) -> np.ndarray:
+    """sum_t w_d / max(d, min_distance_m); d (..., T)."""
+    return (w_d / np.maximum(d, min_distance_m)).sum(axis=-1)
+
+
+def collision_cost(d: np.ndarray, collision_distance_m: float, cost: float) -> np.ndarray:
+    """cost per step with d <= collision_distance_m."""
+    return cost * np.count_nonzero(d <= collision_distance_m, axis=-1)
+
+
+@dataclass(frozen=True)
+class CostGradient:
+    """dS/dpos (K, T, 3) at pos[:, 1:] and dS/dctrl (K, T, 3); collisions add no gradient."""
+
+    d_pos: np.ndarray
+    d_ctrl: np.ndarray
+
+
+class TrajectoryCost:
+    """Sums the terms for a batch of rollouts; weights come from ``CostParams``."""
+
+    def __init__(self, params: CostParams) -> None:
+        self.params = params
+        self.q = np.asarray(params.goal_weight)
+        self.r = np.asarray(params.control_weight)
+
+    def distances(self, pos: np.ndarray, obstacles: ObstacleDistance) -> np.ndarray:
+        """d (..., T) at the predicted states pos[..., 1:, :], as float64."""
+        return np.asarray(obstacles.distance(pos[..., 1:, :]), dtype=float)
+
+    def from_parts(
+        self, pos: np.ndarray, ctrl: np.ndarray, d: np.ndarray, goal_ned_m: np.ndarray
+    ) -> np.ndarray:
+        """S (...) from rollouts and their distances."""
+        p = self.params
+        return (
+            goal_cost(pos, goal_ned_m, self.q)
+            + control_cost(ctrl, self.r)
+            + speed_cost(ctrl, p.speed_max_m_s, p.speed_weight_s_m)
+            + self.obstacle_part(d)
+        )
+
+    def obstacle_part(self, d: np.ndarray) -> np.ndarray:
+        """The distance-dependent terms: w_d / d and collisions, (...)."""
+        p = self.params
+        return obstacle_cost(d, p.obstacle_weight_m, p.min_distance_m) + collision_cost(
+            d, p.collision_distance_m, p.collision_cost
+        )
+
+    def gradient(
+        self,
+        pos: np.ndarray,
+        ctrl: np.ndarray,
+        goal_ned_m: np.ndarray,
+        obstacles: ObstacleDistance,
+    ) -> tuple[np.ndarray, np.ndarray, CostGradient]:
+        """(S (K,), d (K, T), gradient) for rollouts pos (K, T+1, 3), ctrl (K, T, 3)."""
+        p = self.params
+        d32, grad_d = obstacles.distance_and_gradient(pos[:, 1:, :])
+        d = np.asarray(d32, dtype=float)
+        S = self.from_parts(pos, ctrl, d, goal_ned_m)
+        d_pos = 2.0 * (pos[:, 1:, :] - goal_ned_m) * self.q
+        barrier = np.where(d > p.min_distance_m, -p.obstacle_weight_m / (d * d), 0.0)
+        d_pos += barrier[..., None] * grad_d
+        speed = np.linalg.norm(ctrl, axis=-1, keepdims=True)
+        over = speed > p.speed_max_m_s
+        d_ctrl = ctrl * self.r + np.where(
+            over, p.speed_weight_s_m * ctrl / np.maximum(speed, 1e-12), 0.0
+        )
+        return S, d, CostGradient(d_pos=d_pos, d_ctrl=d_ctrl)

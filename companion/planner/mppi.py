@@ -1,0 +1,147 @@
+"""The shared MPPI loop and vanilla MPPI (noise on every one of the T controls).
+
+One step (Williams et al.; Miura et al., Algorithm 1):
+    sample noise dU (K, P, 3) around the warm-started mean theta (P, 3)
+    -> lift theta + dU to controls (K, T, 3) -> roll out (K, T+1, 3) -> score S (K,)
+    -> [transport: SVGD in the subclass] -> w = softmax(-S / lambda) -> theta += w @ dU.
+Subclasses override only what differs: the parameterisation (``_lift``, ``_positions``,
+``_shift_matrix``) and ``_transport``. theta holds P = T controls here, M control points in SCP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.errors import PlannerError
+from companion.planner.cost import TrajectoryCost
+from companion.planner.dynamics import PointMassDynamics
+from companion.planner.obstacles import ObstacleDistance
+from companion.planner.params import PlannerConfig
+from companion.planner.types import PlannerState, PlanResult, finite_vector
+
+
+@dataclass(frozen=True)
+class Samples:
+    """One batch: perturbations, controls, rollouts, distances and costs."""
+
+    noise: np.ndarray  # (K, P, 3)
+    ctrl: np.ndarray  # (K, T, 3)
+    pos: np.ndarray  # (K, T+1, 3)
+    d: np.ndarray  # (K, T)
+    cost: np.ndarray  # (K,)
+
+
+@dataclass(frozen=True)
+class StepContext:
+    """What every part of one step reads: the zero-control rollout, the goal, the obstacles."""
+
+    origin: np.ndarray  # (T+1, 3) positions with zero control (x0 + free response)
+    goal_ned_m: np.ndarray  # (3,)
+    obstacles: ObstacleDistance
+
+
+def softmax_weights(cost: np.ndarray, temperature: float) -> np.ndarray:
+    """w (K,) = softmax(-S / lambda), shifted by min S for numerical safety."""
+    z = -(cost - cost.min()) / temperature
+    w = np.exp(z)
+    return w / w.sum()
+
+
+class MppiPlanner:
+    """Vanilla MPPI; the base of the SCP planners."""
+
+    def __init__(self, config: PlannerConfig, rng: np.random.Generator) -> None:
+        if not isinstance(config, PlannerConfig):
+            raise PlannerError(f"config must be a PlannerConfig, got {type(config).__name__}")
+        if not isinstance(rng, np.random.Generator):
+            raise PlannerError(f"rng must be a numpy Generator, got {type(rng).__name__}")
+        self.config = config
+        self._rng = rng
+        self._dynamics = PointMassDynamics(config.dynamics)
+        self._cost = TrajectoryCost(config.cost)
+        self._K = config.mppi.num_samples
+        self._T = config.dynamics.horizon_steps
+        self._dt = config.dynamics.dt_s
+        self._sigma = np.asarray(config.mppi.noise_sigma_m_s)
+        self._mean = np.zeros((self._num_params(), 3))  # theta (P, 3)
+
+    # --- parameterisation: vanilla MPPI optimises the T controls directly -------------------
+    def _num_params(self) -> int:
+        return self._T
+
+    def _lift(self, theta: np.ndarray) -> np.ndarray:
+        """theta (..., P, 3) -> controls (..., T, 3)."""
+        return theta
+
+    def _positions(self, origin: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """theta (..., P, 3) -> positions (..., T+1, 3)."""
+        return self._dynamics.rollout(origin, self._lift(theta))
+
+    def _shift_matrix(self, elapsed_s: float) -> np.ndarray:
+        """S (P, P) with theta_new = S @ theta: control at t*dt + elapsed, last one held."""
+        t = np.arange(self._T) * self._dt
+        src = np.clip((t + elapsed_s) / self._dt, 0, self._T - 1)
+        lo = np.floor(src).astype(int)
+        hi = np.minimum(lo + 1, self._T - 1)
+        frac = src - lo
+        S = np.zeros((self._T, self._T))
+        S[np.arange(self._T), lo] += 1.0 - frac
+        S[np.arange(self._T), hi] += frac
+        return S
+
+    # --- the loop ---------------------------------------------------------------------------
+    def _evaluate(self, ctx: StepContext, noise: np.ndarray) -> Samples:
+        theta = self._mean + noise
+        ctrl = self._lift(theta)
+        pos = self._positions(ctx.origin, theta)
+        d = self._cost.distances(pos, ctx.obstacles)
+        cost = self._cost.from_parts(pos, ctrl, d, ctx.goal_ned_m)
+        return Samples(noise=noise, ctrl=ctrl, pos=pos, d=d, cost=cost)
+
+    def _transport(self, ctx: StepContext, samples: Samples) -> Samples:
+        """Hook between scoring and weighting; vanilla MPPI keeps the samples as drawn."""
+        return samples
+
+    def plan(
+        self, state: PlannerState, goal_ned_m: np.ndarray, distances: ObstacleDistance
+    ) -> PlanResult:
+        """One MPPI step from ``state`` toward ``goal_ned_m``; updates the warm start."""
+        if not isinstance(state, PlannerState):
+            raise PlannerError(f"state must be a PlannerState, got {type(state).__name__}")
+        goal = finite_vector("goal_ned_m", goal_ned_m)
+        if not isinstance(distances, ObstacleDistance):
+            raise PlannerError("distances must provide distance() and distance_and_gradient()")
+        ctx = StepContext(
+            origin=self._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s),
+            goal_ned_m=goal,
+            obstacles=distances,
+        )
+        noise = self._rng.standard_normal((self._K, self._mean.shape[0], 3)) * self._sigma
+        samples = self._transport(ctx, self._evaluate(ctx, noise))
+        w = softmax_weights(samples.cost, self.config.mppi.temperature)
+        self._mean = self._mean + np.tensordot(w, samples.noise, axes=1)
+        controls = self._lift(self._mean)
+        if not np.all(np.isfinite(controls)):
+            self.reset()
+            raise PlannerError("planner produced non-finite controls; warm start reset")
+        free = np.all(samples.d > self.config.cost.collision_distance_m, axis=1)
+        return PlanResult(
+            controls_ned_m_s=controls,
+            dt_s=self._dt,
+            path_ned_m=self._positions(ctx.origin, self._mean),
+            samples_path_ned_m=samples.pos,
+            sample_costs=samples.cost,
+            collision_free_share=float(np.mean(free)),
+        )
+
+    def shift(self, elapsed_s: float) -> None:
+        """Warm start: drop the part of the solution already flown (``elapsed_s`` seconds)."""
+        if isinstance(elapsed_s, bool) or not np.isfinite(elapsed_s) or elapsed_s < 0:
+            raise PlannerError(f"elapsed_s must be a finite number >= 0, got {elapsed_s!r}")
+        self._mean = self._shift_matrix(float(elapsed_s)) @ self._mean
+
+    def reset(self) -> None:
+        """Forget the warm start (zero velocity everywhere)."""
+        self._mean = np.zeros((self._num_params(), 3))

@@ -1,0 +1,186 @@
+"""Obstacle distances for the cost: exact cylinders, or a grid field built from sensed points.
+
+Both measure the horizontal (north, east) distance in metres from a point to the nearest
+obstacle surface; the down component of a query is ignored (trunks are infinite vertical
+cylinders), so its gradient's down component is always 0.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from scipy import ndimage
+
+from companion.errors import PlannerError
+
+FAR_DISTANCE_M = 1000.0  # distance reported when nothing was sensed
+
+
+@runtime_checkable
+class ObstacleDistance(Protocol):
+    """pts: (..., 3) NED metres -> distance (...) in metres; gradient (..., 3), down = 0."""
+
+    def distance(self, pts_ned_m: np.ndarray) -> np.ndarray: ...
+
+    def distance_and_gradient(self, pts_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def _check_points(pts_ned_m: np.ndarray) -> np.ndarray:
+    pts = np.asarray(pts_ned_m)
+    if pts.ndim < 1 or pts.shape[-1] != 3:
+        raise PlannerError(f"pts_ned_m must have shape (..., 3), got {pts.shape}")
+    return pts
+
+
+class CylinderDistance:
+    """Exact distance to vertical cylinders (N, 3) [north_m, east_m, radius_m] (negative inside)."""
+
+    def __init__(self, cylinders: np.ndarray) -> None:
+        cyl = np.asarray(cylinders, dtype=float)
+        if cyl.size == 0:
+            cyl = np.zeros((0, 3))
+        elif cyl.ndim != 2 or cyl.shape[1] != 3:
+            raise PlannerError(f"cylinders must have shape (N, 3), got {cyl.shape}")
+        if not np.all(np.isfinite(cyl)) or np.any(cyl[:, 2] < 0):
+            raise PlannerError("cylinders must be finite with radius_m >= 0")
+        self.cylinders = cyl
+
+    def _nearest(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        flat = pts.reshape(-1, 3)
+        dn = flat[:, None, 0] - self.cylinders[None, :, 0]  # (P, N)
+        de = flat[:, None, 1] - self.cylinders[None, :, 1]
+        centre = np.sqrt(dn * dn + de * de)
+        surface = centre - self.cylinders[None, :, 2]
+        nearest = np.argmin(surface, axis=1)
+        rows = np.arange(len(flat))
+        return surface[rows, nearest], dn[rows, nearest], de[rows, nearest]
+
+    def distance(self, pts_ned_m: np.ndarray) -> np.ndarray:
+        pts = _check_points(pts_ned_m)
+        if len(self.cylinders) == 0:
+            return np.full(pts.shape[:-1], FAR_DISTANCE_M)
+        return self._nearest(pts)[0].reshape(pts.shape[:-1])
+
+    def distance_and_gradient(self, pts_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pts = _check_points(pts_ned_m)
+        if len(self.cylinders) == 0:
+            return np.full(pts.shape[:-1], FAR_DISTANCE_M), np.zeros(pts.shape)
+        d, dn, de = self._nearest(pts)
+        norm = np.maximum(np.hypot(dn, de), 1e-12)
+        grad = np.stack([dn / norm, de / norm, np.zeros_like(dn)], axis=-1)
+        return d.reshape(pts.shape[:-1]), grad.reshape(pts.shape)
+
+
+class ScanDistanceField:
+    """Distance to sensed 2D points on a square grid, bilinearly interpolated.
+
+    Node (i, j) sits at ``origin + (i, j) * resolution``; its value is the exact distance to
+    the sensed point nearest (by the Euclidean distance transform over point cells). Each
+    cell stores its bilinear coefficients (float32, (cells, 4)) so a lookup is one flat-index
+    gather (``np.take``, far faster than fancy indexing) and a few multiply-adds; the
+    gradient is that of the interpolant. A query outside the grid is clamped to the border
+    and the distance from the border is added (continuous, never smaller than the clamped
+    value, which is what "nothing sensed out there" means). With no points every value is
+    ``FAR_DISTANCE_M``.
+    """
+
+    def __init__(self, values_m: np.ndarray, origin_ne_m: np.ndarray, resolution_m: float) -> None:
+        values = np.asarray(values_m, dtype=np.float32)  # (nx, ny)
+        if values.ndim != 2 or min(values.shape) < 2:
+            raise PlannerError(f"values_m must be a 2D grid of at least 2 x 2, got {values.shape}")
+        self.values_m = values
+        self.origin_ne_m = np.asarray(origin_ne_m, dtype=float).reshape(2)
+        self.resolution_m = float(resolution_m)
+        nx, ny = values.shape
+        self._shape = (nx, ny)
+        d00 = values[:-1, :-1]
+        d10 = values[1:, :-1]
+        d01 = values[:-1, 1:]
+        d11 = values[1:, 1:]
+        coef = np.zeros((nx, ny, 4), dtype=np.float32)
+        coef[:-1, :-1, 0] = d00
+        coef[:-1, :-1, 1] = d10 - d00
+        coef[:-1, :-1, 2] = d01 - d00
+        coef[:-1, :-1, 3] = d11 - d10 - d01 + d00
+        self._coef = coef.reshape(nx * ny, 4)
+        self._inv_res = 1.0 / self.resolution_m
+
+    @classmethod
+    def from_points(
+        cls,
+        points_ne_m: np.ndarray,
+        center_ne_m: np.ndarray,
+        half_width_m: float = 20.0,
+        resolution_m: float = 0.1,
+    ) -> ScanDistanceField:
+        """Grid of side 2 * half_width_m centred on the vehicle (cover sensor range + horizon).
+
+        points_ne_m: (P, 2) north/east of sensed hits (P may be 0); points outside the grid are
+        dropped (they are farther than half_width_m from the centre).
+        """
+        pts = np.asarray(points_ne_m, dtype=float)
+        if pts.size == 0:
+            pts = np.zeros((0, 2))
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise PlannerError(f"points_ne_m must have shape (P, 2), got {pts.shape}")
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        center = np.asarray(center_ne_m, dtype=float)
+        if center.shape != (2,) or not np.all(np.isfinite(center)):
+            raise PlannerError(f"center_ne_m must be 2 finite numbers, got {center_ne_m!r}")
+        if not (np.isfinite(half_width_m) and half_width_m > 0):
+            raise PlannerError(f"half_width_m must be > 0, got {half_width_m!r}")
+        if not (np.isfinite(resolution_m) and 0 < resolution_m < half_width_m):
+            raise PlannerError(f"resolution_m must be in (0, half_width_m), got {resolution_m!r}")
+        n = int(np.ceil(2 * half_width_m / resolution_m)) + 1
+        origin = center - half_width_m
+        cell = np.rint((pts - origin) / resolution_m).astype(np.int64)
+        inside = np.all((cell >= 0) & (cell < n), axis=1)
+        pts, cell = pts[inside], cell[inside]
+        if len(pts) == 0:
+            return cls(np.full((n, n), FAR_DISTANCE_M), origin, resolution_m)
+        owner = np.full((n, n), -1, dtype=np.int64)
+        owner[cell[:, 0], cell[:, 1]] = np.arange(len(pts))
+        _, (ii, jj) = ndimage.distance_transform_edt(owner < 0, return_indices=True)
+        nearest = pts[owner[ii, jj]]  # (n, n, 2) the sensed point nearest each node
+        gi, gj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        dn = origin[0] + gi * resolution_m - nearest[..., 0]
+        de = origin[1] + gj * resolution_m - nearest[..., 1]
+        return cls(np.minimum(np.hypot(dn, de), FAR_DISTANCE_M), origin, resolution_m)
+
+    def _locate(self, pts: np.ndarray):
+        """Flat cell index, in-cell fractions and clamp offsets (grid units) of each point."""
+        nx, ny = self._shape
+        gn = (pts[..., 0] - self.origin_ne_m[0]) * self._inv_res
+        ge = (pts[..., 1] - self.origin_ne_m[1]) * self._inv_res
+        cn = np.minimum(np.maximum(gn, 0.0), nx - 1)
+        ce = np.minimum(np.maximum(ge, 0.0), ny - 1)
+        i = np.minimum(cn.astype(np.int32), nx - 2)
+        j = np.minimum(ce.astype(np.int32), ny - 2)
+        coef = np.take(self._coef, i * ny + j, axis=0)  # (..., 4), one gather per point
+        return coef, cn - i, ce - j, gn - cn, ge - ce
+
+    def distance(self, pts_ned_m: np.ndarray) -> np.ndarray:
+        pts = _check_points(pts_ned_m)
+        c, fn, fe, on, oe = self._locate(pts)
+        d = c[..., 0] + c[..., 1] * fn + (c[..., 2] + c[..., 3] * fn) * fe
+        outside = (on != 0) | (oe != 0)
+        if outside.any():
+            d = d + np.hypot(on, oe) * self.resolution_m
+        return d
+
+    def distance_and_gradient(self, pts_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pts = _check_points(pts_ned_m)
+        c, fn, fe, on, oe = self._locate(pts)
+        d = c[..., 0] + c[..., 1] * fn + (c[..., 2] + c[..., 3] * fn) * fe
+        grad = np.zeros(pts.shape)
+        grad[..., 0] = (c[..., 1] + c[..., 3] * fe) * self._inv_res
+        grad[..., 1] = (c[..., 2] + c[..., 3] * fn) * self._inv_res
+        outside = (on != 0) | (oe != 0)
+        if outside.any():
+            off = np.hypot(on, oe)
+            d = d + off * self.resolution_m
+            safe = np.maximum(off, 1e-12)
+            grad[..., 0] = np.where(on != 0, on / safe, grad[..., 0])
+            grad[..., 1] = np.where(oe != 0, oe / safe, grad[..., 1])
+        return d, grad

@@ -1,0 +1,252 @@
+"""Planner parameters: one frozen dataclass per component, defaults here and nowhere else.
+
+Paper defaults (Miura et al., SCP-MPPI): K = 50 samples, M = 4 control points, T = 150 steps
+for SCP-MPPI and T = 150 for MPPI. The paper gives no dt, lambda, noise or SVGD step; the
+defaults below were tuned on this repo's forest scenarios (tests/unit/planner).
+
+``PlannerConfig.from_dict`` builds the whole bundle from a nested dict (mission YAML nests it
+under ``planner:``); unknown keys and bad values raise ``PlannerError`` (a ``ValueError``)
+naming the key, e.g. ``planner.mppi.num_samples``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from companion.errors import PlannerError
+
+PlannerKind = Literal["mppi", "scp", "scp_svgd"]
+PLANNER_KINDS = ("mppi", "scp", "scp_svgd")
+DYNAMICS_MODELS = ("velocity", "acceleration")
+SPLINE_BCS = ("not-a-knot", "natural", "clamped")
+GRADIENTS = ("numeric", "analytic")
+
+
+def _finite(name: str, value: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise PlannerError(f"{name} must be a finite number, got {value!r}")
+
+
+def _positive(name: str, value: float) -> None:
+    _finite(name, value)
+    if value <= 0:
+        raise PlannerError(f"{name} must be > 0, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    _finite(name, value)
+    if value < 0:
+        raise PlannerError(f"{name} must be >= 0, got {value!r}")
+
+
+def _integer(name: str, value: int, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise PlannerError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _triple(name: str, value: Any, check) -> tuple[float, float, float]:
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise PlannerError(f"{name} must be 3 numbers (north, east, down), got {value!r}") from None
+    if len(items) != 3:
+        raise PlannerError(f"{name} must be 3 numbers (north, east, down), got {value!r}")
+    for i, item in enumerate(items):
+        check(f"{name}[{i}]", item)
+    return tuple(float(v) for v in items)
+
+
+def _choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise PlannerError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+
+
+@dataclass(frozen=True)
+class DynamicsParams:
+    """Point-mass prediction model.
+
+    ``velocity``: x[t+1] = x[t] + u[t] dt (the paper's model; the vehicle reaches the commanded
+    velocity at once). ``acceleration``: first-order velocity tracking
+    v[t+1] = v[t] + a (u[t] - v[t]) with a = 1 - exp(-dt / tau), x[t+1] = x[t] + v[t+1] dt,
+    starting from the measured velocity (the paper's suggested fix for its drift).
+    """
+
+    model: str = "velocity"
+    dt_s: float = 0.05  # T * dt = 7.5 s horizon
+    horizon_steps: int = 150  # T
+    tau_s: float = 0.3  # velocity time constant of the acceleration model
+
+    def __post_init__(self) -> None:
+        _choice("dynamics.model", self.model, DYNAMICS_MODELS)
+        _positive("dynamics.dt_s", self.dt_s)
+        _integer("dynamics.horizon_steps", self.horizon_steps, 1)
+        _positive("dynamics.tau_s", self.tau_s)
+
+
+@dataclass(frozen=True)
+class CostParams:
+    """Weights of the paper's cost sum_t [dx'Q dx + 0.5 u'R u + w_d / d + C(u)] plus collision.
+
+    Q and R are diagonal (north, east, down). ``C(u) = 1 + w_v (|u| - u_max)`` when
+    ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision and
+    adds ``collision_cost`` (far above any detour: a 20 m detour costs ~1e4). ``w_d / d`` uses
+    ``max(d, min_distance_m)`` so it stays finite.
+    """
+
+    goal_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)  # Q diagonal, 1/m^2
+    control_weight: tuple[float, float, float] = (0.1, 0.1, 0.1)  # R diagonal, s^2/m^2
+    obstacle_weight_m: float = 2.0  # w_d
+    speed_max_m_s: float = 1.5  # |u_max|
+    speed_weight_s_m: float = 100.0  # w_v
+    vehicle_radius_m: float = 0.3
+    safety_margin_m: float = 0.2
+    collision_cost: float = 1.0e5  # per colliding step
+    min_distance_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "goal_weight", _triple("cost.goal_weight", self.goal_weight, _non_negative)
+        )
+        object.__setattr__(
+            self,
+            "control_weight",
+            _triple("cost.control_weight", self.control_weight, _non_negative),
+        )
+        _non_negative("cost.obstacle_weight_m", self.obstacle_weight_m)
+        _positive("cost.speed_max_m_s", self.speed_max_m_s)
+        _non_negative("cost.speed_weight_s_m", self.speed_weight_s_m)
+        _non_negative("cost.vehicle_radius_m", self.vehicle_radius_m)
+        _non_negative("cost.safety_margin_m", self.safety_margin_m)
+        _non_negative("cost.collision_cost", self.collision_cost)
+        _positive("cost.min_distance_m", self.min_distance_m)
+
+    @property
+    def collision_distance_m(self) -> float:
+        """Distance at or below which a step counts as a collision."""
+        return self.vehicle_radius_m + self.safety_margin_m
+
+
+@dataclass(frozen=True)
+class MppiParams:
+    """Sampling and weighting shared by all three planners: w = softmax(-S / lambda)."""
+
+    num_samples: int = 50  # K
+    temperature: float = 300.0  # lambda, in cost units
+    noise_sigma_m_s: tuple[float, float, float] = (0.5, 0.5, 0.1)  # per control (point)
+
+    def __post_init__(self) -> None:
+        _integer("mppi.num_samples", self.num_samples, 1)
+        _positive("mppi.temperature", self.temperature)
+        object.__setattr__(
+            self,
+            "noise_sigma_m_s",
+            _triple("mppi.noise_sigma_m_s", self.noise_sigma_m_s, _non_negative),
+        )
+
+
+@dataclass(frozen=True)
+class ScpParams:
+    """Sparse control points: M knots spread evenly over the horizon, cubic spline to T controls.
+
+    ``spline_bc`` is scipy's ``CubicSpline`` ``bc_type``; the default ``not-a-knot`` (scipy's
+    default) makes M = 4 a single cubic through the four knots.
+    """
+
+    num_control_points: int = 4  # M
+    spline_bc: str = "not-a-knot"
+
+    def __post_init__(self) -> None:
+        _integer("scp.num_control_points", self.num_control_points, 2)
+        _choice("scp.spline_bc", self.spline_bc, SPLINE_BCS)
+
+
+@dataclass(frozen=True)
+class SvgdParams:
+    """Stein variational transport of the K control-point perturbations (paper section III-B).
+
+    ``gradient``: ``numeric`` (forward differences of step ``fd_step_m_s``, as the paper) or
+    ``analytic`` (chain rule through the dynamics, the spline and the distance gradient).
+    """
+
+    iterations: int = 3  # L
+    step_size: float = 0.3  # epsilon
+    gradient: str = "numeric"
+    fd_step_m_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        _integer("svgd.iterations", self.iterations, 0)
+        _non_negative("svgd.step_size", self.step_size)
+        _choice("svgd.gradient", self.gradient, GRADIENTS)
+        _positive("svgd.fd_step_m_s", self.fd_step_m_s)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Everything a planner needs: which one (``kind``) and each component's parameters."""
+
+    kind: str = "scp_svgd"
+    dynamics: DynamicsParams = field(default_factory=DynamicsParams)
+    cost: CostParams = field(default_factory=CostParams)
+    mppi: MppiParams = field(default_factory=MppiParams)
+    scp: ScpParams = field(default_factory=ScpParams)
+    svgd: SvgdParams = field(default_factory=SvgdParams)
+
+    def __post_init__(self) -> None:
+        _choice("kind", self.kind, PLANNER_KINDS)
+        for name, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise PlannerError(f"{name} must be a {cls.__name__}")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], prefix: str = "planner") -> PlannerConfig:
+        """Build from a nested dict such as ``{"kind": "scp", "mppi": {"num_samples": 50}}``."""
+        if not isinstance(data, dict):
+            raise PlannerError(f"{prefix} must be a mapping, got {type(data).__name__}")
+        unknown = set(data) - {"kind", *_SECTIONS}
+        if unknown:
+            raise PlannerError(f"{prefix}: unknown key {prefix}.{sorted(unknown)[0]}")
+        kwargs: dict[str, Any] = {}
+        if "kind" in data:
+            kwargs["kind"] = data["kind"]
+        for name, section_cls in _SECTIONS.items():
+            if name in data:
+                kwargs[name] = _section_from_dict(section_cls, data[name], f"{prefix}.{name}")
+        try:
+            return cls(**kwargs)
+        except PlannerError as exc:
+            raise PlannerError(f"{prefix}.{exc}") from None
+
+    def with_changes(self, **sections: Any) -> PlannerConfig:
+        """A copy with whole sections or fields replaced, e.g. ``svgd={"iterations": 0}``."""
+        changes: dict[str, Any] = {}
+        for name, value in sections.items():
+            if isinstance(value, dict):
+                value = dataclasses.replace(getattr(self, name), **value)
+            changes[name] = value
+        return dataclasses.replace(self, **changes)
+
+
+_SECTIONS: dict[str, type] = {
+    "dynamics": DynamicsParams,
+    "cost": CostParams,
+    "mppi": MppiParams,
+    "scp": ScpParams,
+    "svgd": SvgdParams,
+}
+
+
+def _section_from_dict(section_cls: type, data: Any, prefix: str):
+    if not isinstance(data, dict):
+        raise PlannerError(f"{prefix} must be a mapping, got {type(data).__name__}")
+    names = {f.name for f in dataclasses.fields(section_cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise PlannerError(f"{prefix}: unknown key {prefix}.{sorted(unknown)[0]}")
+    try:
+        return section_cls(**data)
+    except PlannerError as exc:
+        section = prefix.rsplit(".", 1)[0]
+        raise PlannerError(f"{section}.{exc}") from None
