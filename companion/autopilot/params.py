@@ -18,9 +18,6 @@ class AutopilotParams:
     command_attempts: int = bounded(
         4, lo=1, hi=20, doc="sends of one command before it times out (MAVSDK: 4 x 0.5 s)"
     )
-    px4_prestream_s: float = bounded(
-        1.0, lo=0.1, hi=10.0, doc="PX4: stream setpoints this long before asking for OFFBOARD"
-    )
     ardupilot_hold_mode: Literal["LOITER", "BRAKE", "POSHOLD"] = documented(
         "LOITER", "ArduPilot: mode to hold in after braking"
     )

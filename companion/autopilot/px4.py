@@ -23,7 +23,9 @@ class Px4Autopilot(Autopilot):
 
     @property
     def needs_prestream_s(self) -> float:
-        return self.params.px4_prestream_s
+        """PX4 refuses OFFBOARD unless setpoints already arrive; a second is what MAVSDK and
+        the PX4 docs use."""
+        return 1.0
 
     def request_offboard(self) -> PendingCommand:
         return self._set_mode(self._base_mode(), PX4_MAIN_OFFBOARD, 0.0, "offboard")

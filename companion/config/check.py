@@ -1,0 +1,28 @@
+"""`scp-companion check-config FILE`: print the resolved mission or the one error."""
+
+from __future__ import annotations
+
+import sys
+
+import yaml
+
+from companion.config.mission import load_mission
+from companion.errors import ConfigError
+
+EXIT_OK = 0
+EXIT_CONFIG_ERROR = 2
+
+
+def check_config_main(path: str) -> int:
+    """Validate a mission file: prints the resolved config as YAML (exit 0) or the error on
+    stderr (exit 2)."""
+    try:
+        mission = load_mission(path)
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG_ERROR
+    print(f"# {path}: OK (resolved, defaults filled in)")
+    print(yaml.safe_dump(mission.to_dict(), sort_keys=False, default_flow_style=False), end="")
+    if mission.goal is None:
+        print("# note: no goal in the file; `run` needs --goal NORTH,EAST,ALT")
+    return EXIT_OK

@@ -1,0 +1,72 @@
+# A real-drone mission: a Raspberry Pi (or similar) wired to the flight controller's TELEM2.
+# Check it before every flight:   scp-companion check-config /etc/scp-companion/mission.yaml
+#
+# Safety: scp-companion only commands velocity while the autopilot is in OFFBOARD (PX4) or
+# GUIDED (ArduPilot). Switch out of that mode on your RC at any time and it stops at once and
+# does not take control back. Keep the autopilot's own failsafes (RC loss, geofence,
+# COM_OF_LOSS_T / GUID_TIMEOUT) configured: they are the last line of defence.
+
+connection:
+  # Serial: device,baud. PX4: set MAV_1_CONFIG = TELEM2, MAV_1_MODE = Onboard, SER_TEL2_BAUD
+  # 921600. ArduPilot: SERIAL2_PROTOCOL = 2 (MAVLink 2), SERIAL2_BAUD = 921.
+  # Over a network use e.g. udpin:0.0.0.0:14540 (PX4 SITL / mavlink-router) or tcp:HOST:5760.
+  url: /dev/ttyAMA0,921600
+  autopilot_sysid: 1              # only this system is trusted (null = first autopilot seen)
+  autopilot_compid: 1             # MAV_COMP_ID_AUTOPILOT1
+  our_compid: 196                 # MAV_COMP_ID_OBSTACLE_AVOIDANCE
+  heartbeat_hz: 1.0
+  link_timeout_s: 3.0             # no autopilot HEARTBEAT for this long = link lost
+  odometry_source: auto           # ArduPilot never sends ODOMETRY: LOCAL_POSITION_NED + ATTITUDE
+
+autopilot:
+  command_timeout_s: 0.5          # re-send a command after 0.5 s without COMMAND_ACK ...
+  command_attempts: 4             # ... four times in all
+  ardupilot_hold_mode: LOITER     # leaving GUIDED: zero velocity, BRAKE, then this mode
+  ardupilot_brake_s: 1.0
+  ardupilot_require_ekf: true     # do not try to arm before the EKF has an absolute position
+
+goal:
+  # Relative goal: 40 m north and 5 m east of where the mission starts, 2.5 m above home.
+  # An absolute local-NED goal is a list instead:  goal: [40.0, 5.0, -2.5]  (down = -alt).
+  north_m: 40.0
+  east_m: 5.0
+  alt_m: 2.5
+  relative: true
+
+supervisor:
+  # false: take off yourself, switch to OFFBOARD/GUIDED on the RC, and we engage only then.
+  auto_arm_takeoff: false
+  takeoff_alt_m: 2.5
+  armable_timeout_s: 120.0        # waiting for pre-arm / EKF (only with auto_arm_takeoff)
+  odometry_timeout_s: 0.5         # stale odometry: brake at once ...
+  scan_timeout_s: 0.6             # ... stale LiDAR: the same ...
+  hold_after_stale_s: 2.0         # ... and still stale after this: ask the autopilot to hold
+  arrive_radius_m: 1.0
+  on_arrival: hold                # hold | land
+  reengage_after_pilot: false     # never take control back from the pilot
+  reengage_after_link_loss: false
+  limits:
+    speed_max_m_s: 1.5            # hard clamp on every setpoint, whatever the planner says
+    vertical_speed_max_m_s: 0.5
+    alt_min_m: 1.0
+    alt_max_m: 6.0                # keep below the canopy
+    geofence_radius_m: 80.0       # around where the mission starts
+    guard_clearance_m: 0.8        # raw scan hit closer than this: back away
+
+planner:
+  kind: scp_svgd                  # mppi | scp | scp_svgd
+  cost:
+    speed_max_m_s: 1.5
+    vehicle_radius_m: 0.4         # half the prop-tip to prop-tip span
+    safety_margin_m: 0.4
+
+rates:
+  planner_hz: 10.0
+  setpoint_hz: 20.0               # PX4 needs > 2 Hz, ArduPilot at least 1 Hz
+  status_hz: 1.0
+  planner_step_max_s: 0.3
+
+logging:
+  dir: /var/log/scp-companion
+  format: jsonl                   # jsonl | csv
+  level: INFO
