@@ -140,20 +140,21 @@ def _place_trunks(p: ForestParams, rng: np.random.Generator) -> np.ndarray | Non
     keep_out = np.array([p.start[:2], p.goal[:2]])  # (2, 2)
     min_centre_gap = 2.0 * p.radius_m + p.min_gap_m
     min_keep_out = p.radius_m + p.start_goal_clearance_m
-    centres: list[np.ndarray] = []
-    for _ in range(100 * max(p.tree_count, 1)):
-        if len(centres) == p.tree_count:
+    centres = np.zeros((p.tree_count, 2))  # (count, 2), the first `placed` rows are used
+    placed = 0
+    for _ in range(30 * max(p.tree_count, 1)):
+        if placed == p.tree_count:
             break
         c = np.round(rng.uniform((n0, e0), (n1, e1)), 3)  # mm, so saved YAML is exact
         if np.linalg.norm(keep_out - c, axis=1).min() < min_keep_out:
             continue
-        if centres and np.linalg.norm(np.array(centres) - c, axis=1).min() < min_centre_gap:
+        if placed and np.linalg.norm(centres[:placed] - c, axis=1).min() < min_centre_gap:
             continue
-        centres.append(c)
-    if len(centres) < p.tree_count:
+        centres[placed] = c
+        placed += 1
+    if placed < p.tree_count:
         return None
     out = np.zeros((p.tree_count, 3))
-    if p.tree_count:
-        out[:, :2] = np.array(centres)
+    out[:, :2] = centres
     out[:, 2] = p.radius_m
     return out

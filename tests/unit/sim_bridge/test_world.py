@@ -88,7 +88,7 @@ def test_save_empty_world_round_trip(tmp_path):
 
 
 def test_clearance_and_segment_clearance():
-    w = World("c", np.array([[5.0, 0.0, 1.0], [0.0, 10.0, 2.0]]), np.zeros(3) + [0, 0, 1],
+    w = World("c", np.array([[5.0, 0.0, 1.0], [0.0, 10.0, 2.0]]), np.array([0.0, 0.0, 1.0]),
               np.array([9.0, 0.0, 1.0]))
     pts = np.array([[[0.0, 0.0], [5.0, 2.0]], [[5.0, 0.5], [0.0, 7.0]]])  # (2, 2, 2)
     np.testing.assert_allclose(w.clearance_m(pts), [[4.0, 1.0], [-0.5, 1.0]])
