@@ -24,14 +24,14 @@ class ScanRejected(ValueError):  # noqa: N818 (name fixed by CONTRACTS.md)
         self.reason = reason
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ObstacleScan:
     """One 2D range scan around the vehicle.
 
     bearings_rad: (N,) radians, 0 = forward (``body_frd``) or north (``north``), positive
     clockwise seen from above. ranges_m: (N,) metres; finite = hit, ``np.inf`` = nothing
     within ``range_max_m``, ``np.nan`` = unknown (never planned on). time_s: monotonic seconds.
-    The arrays are stored as read-only float64 copies.
+    The arrays are stored as read-only float64 copies; scans compare by identity.
     """
 
     time_s: float
