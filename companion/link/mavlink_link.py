@@ -102,7 +102,7 @@ class MavlinkLink:
         self._last_odometry_msg_s = -math.inf
         self._landed: str | None = None
         self._next_stranger_log_s = -math.inf
-        self._is_udp = False
+        self._reader: Callable[[mavutil.mavfile], list | None] = self._read_stream
         self._scan_codec: tuple[Callable, Callable, type[Exception]] | None = None
 
     # ----------------------------------------------------------------- connection
@@ -146,11 +146,21 @@ class MavlinkLink:
                 device, baud=baud, source_system=self.our_sysid,
                 source_component=self.params.our_compid, use_native=False,
             )
+        elif self.params.url.startswith("tcp:"):
+            conn = mavutil.mavtcp(
+                self.params.url[4:], source_system=self.our_sysid,
+                source_component=self.params.our_compid, retries=0, use_native=False,
+            )
         else:
             conn = mavutil.mavlink_connection(self.params.url, **kwargs)
         conn.WIRE_PROTOCOL_VERSION = "2.0"
         conn.mav.robust_parsing = True
-        self._is_udp = isinstance(conn, mavutil.mavudp)
+        if isinstance(conn, mavutil.mavudp):
+            self._reader = self._read_datagram
+        elif isinstance(conn, mavutil.mavtcp):
+            self._reader = self._read_tcp
+        else:
+            self._reader = self._read_stream
         return conn
 
     def close(self) -> None:
@@ -244,7 +254,7 @@ class MavlinkLink:
             if conn is None:
                 return
             try:
-                msgs = self._read_datagram(conn) if self._is_udp else self._read_stream(conn)
+                msgs = self._reader(conn)
             except OSError as exc:
                 self._port_failed(exc, out)
                 return
@@ -257,6 +267,20 @@ class MavlinkLink:
             now = self._clock()
             for msg in msgs:
                 self._handle(msg, now, out)
+
+    def _read_tcp(self, conn: mavutil.mavfile) -> list | None:
+        """TCP: parsed messages of what arrived; the peer closing is a port failure (pymavlink
+        would only print and then spin on the dead socket)."""
+        try:
+            data = conn.port.recv(4096)
+        except BlockingIOError:
+            return None
+        if not data:
+            raise ConnectionResetError("TCP peer closed the connection")
+        msgs = conn.mav.parse_buffer(data) or []
+        for msg in msgs:
+            conn.post_message(msg)
+        return msgs
 
     def _read_stream(self, conn: mavutil.mavfile) -> list | None:
         """Serial / TCP: one parsed message, [] for a partial one, None once nothing waits."""
