@@ -435,7 +435,7 @@ class Autopilot:
         why = self.can_enter(mode, now_s)
         if why is not None:
             self.statustext(mavlink.MAV_SEVERITY_CRITICAL,
-                            f"Mode change to {self.mode_name(mode)} denied: {why}")
+                            f"{self.mode_name(mode)} denied: {why}")
             log.warning("mode %s refused: %s", self.mode_name(mode), why)
             return self.result_refused()
         self.set_mode(mode, "command", now_s)
