@@ -77,9 +77,7 @@ class ScpSvgdPlanner(ScpPlanner):
         G = self.rollout_matrix[1:].T  # (M, T)
         B = self.spline.T  # (M, T)
         err = pos[:, 1:, :] - ctx.goal_ned_m  # (K, T, 3)
-        quadratic = q * (
-            2 * h * (G @ err) + h * h * (G * G).sum(axis=1)[:, None]
-        ) + 0.5 * r * (
+        quadratic = q * (2 * h * (G @ err) + h * h * (G * G).sum(axis=1)[:, None]) + 0.5 * r * (
             2 * h * (B @ ctrl) + h * h * (B * B).sum(axis=1)[:, None]
         )
         speed2 = np.einsum("ktj,ktj->kt", ctrl, ctrl)  # (K, T)

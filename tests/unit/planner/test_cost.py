@@ -1,0 +1,115 @@
+"""Each cost term on hand-made rollouts, and the analytic gradient against central differences."""
+
+import numpy as np
+
+from companion.planner import CylinderDistance, PlannerConfig, PlannerState, ScanDistanceField
+from companion.planner.cost import (
+    TrajectoryCost,
+    collision_cost,
+    control_cost,
+    goal_cost,
+    obstacle_cost,
+    speed_cost,
+)
+from companion.planner.mppi import StepContext
+from companion.planner.params import CostParams
+from companion.planner.scp import ScpSvgdPlanner
+
+
+def test_goal_cost_sums_predicted_states_only():
+    pos = np.array([[[9.0, 9.0, 9.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]]])  # (1, T+1=3, 3)
+    assert goal_cost(pos, np.zeros(3), np.array([1.0, 2.0, 3.0])) == 1.0 + 8.0
+
+
+def test_control_cost_half_quadratic():
+    ctrl = np.array([[[1.0, 2.0, 0.0], [0.0, 0.0, 2.0]]])
+    assert control_cost(ctrl, np.array([1.0, 1.0, 0.5])) == 0.5 * (1 + 4 + 2)
+
+
+def test_speed_cost_is_paper_indicator():
+    ctrl = np.array([[[1.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 0.0, 2.5]]])
+    # |u| = 1 (under 2), 3 (1 over), 2.5 (0.5 over): (1 + 10 * 1) + (1 + 10 * 0.5)
+    assert speed_cost(ctrl, 2.0, 10.0) == 11.0 + 6.0
+
+
+def test_obstacle_and_collision_terms():
+    d = np.array([[2.0, 0.5, 0.01], [4.0, 4.0, 4.0]])
+    np.testing.assert_allclose(obstacle_cost(d, 2.0, 0.05), [1.0 + 4.0 + 40.0, 1.5])
+    np.testing.assert_allclose(collision_cost(d, 0.5, 1e5), [2e5, 0.0])
+
+
+def test_collision_costs_more_than_a_long_detour():
+    cost = TrajectoryCost(CostParams())
+    T = 150
+    t = np.arange(T + 1)[:, None] * 0.05
+    straight = np.concatenate([t * 1.0, 0 * t, 0 * t], axis=1)[None]  # through the tree
+    detour = straight + np.array([0.0, 5.0, 0.0])  # 5 m to the side all the way
+    goal = np.array([10.0, 0.0, 0.0])
+    tree = CylinderDistance(np.array([[3.0, 0.0, 0.5]]))
+    ctrl = np.tile([1.0, 0.0, 0.0], (1, T, 1))
+    s = [cost.from_parts(p, ctrl, cost.distances(p, tree), goal) for p in (straight, detour)]
+    assert s[0] > s[1]
+
+
+def _setup(distances, rng):
+    config = PlannerConfig(kind="scp_svgd").with_changes(mppi={"num_samples": 8})
+    planner = ScpSvgdPlanner(config, rng)
+    state = PlannerState(np.array([0.0, 0.3, -2.0]), np.zeros(3))
+    ctx = StepContext(
+        origin=planner._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s),
+        goal_ned_m=np.array([10.0, 0.0, -2.0]),
+        obstacles=distances,
+    )
+    noise = rng.normal(size=(8, 4, 3)) * np.array([0.6, 0.6, 0.1]) + [1.0, 0.0, 0.0]
+    return planner, ctx, noise
+
+
+def _differences(planner, ctx, noise, h, central):
+    grad = np.zeros_like(noise)
+    base = planner._evaluate(ctx, noise).cost
+    for m in range(noise.shape[1]):
+        for j in range(3):
+            e = np.zeros_like(noise)
+            e[:, m, j] = h
+            up = planner._evaluate(ctx, noise + e).cost
+            low = planner._evaluate(ctx, noise - e).cost if central else base
+            grad[:, m, j] = (up - low) / (2 * h if central else h)
+    return grad
+
+
+def _gradient_check(distances, rng):
+    planner, ctx, noise = _setup(distances, rng)
+    samples = planner._evaluate(ctx, noise)
+    analytic = planner._analytic_gradient(ctx, samples)
+    central = _differences(planner, ctx, noise, 1e-5, central=True)
+    collides = np.any(samples.d <= planner.config.cost.collision_distance_m, axis=1)
+    return analytic[~collides], central[~collides]
+
+
+def test_analytic_gradient_matches_central_differences_cylinders(rng):
+    analytic, central = _gradient_check(CylinderDistance(np.array([[4.0, 0.0, 0.5]])), rng)
+    assert len(analytic) >= 4
+    np.testing.assert_allclose(analytic, central, rtol=1e-4, atol=1e-3)
+
+
+def test_analytic_gradient_matches_central_differences_scan_field(rng):
+    from companion.bench.speed import ray_cast_points_ne
+
+    cyl = np.array([[4.0, 0.0, 0.5], [6.0, 2.0, 0.5]])
+    points = ray_cast_points_ne(cyl, np.zeros(2))
+    field = ScanDistanceField.from_points(points, np.zeros(2))
+    analytic, central = _gradient_check(field, rng)
+    assert len(analytic) >= 4
+    # the interpolant has kinks at cell edges: compare in norm, relative to the gradient size
+    err = np.linalg.norm((analytic - central).reshape(len(analytic), -1), axis=1)
+    size = np.linalg.norm(central.reshape(len(central), -1), axis=1)
+    assert np.all(err <= 1e-3 * size + 1e-2)
+
+
+def test_numeric_gradient_equals_full_forward_differences(rng):
+    """The term-by-term shortcut equals re-evaluating the whole cost at each perturbation."""
+    cyl = CylinderDistance(np.array([[4.0, 0.0, 0.5], [7.0, -1.0, 0.4]]))
+    planner, ctx, noise = _setup(cyl, rng)
+    numeric = planner._numeric_gradient(ctx, planner._evaluate(ctx, noise))
+    full = _differences(planner, ctx, noise, planner.config.svgd.fd_step_m_s, central=False)
+    np.testing.assert_allclose(numeric, full, rtol=1e-6, atol=1e-4)

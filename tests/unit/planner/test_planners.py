@@ -1,0 +1,126 @@
+"""Planners on seeded toy problems: L=0 equals no SVGD, closed-loop flights, the wall claim."""
+
+import numpy as np
+import pytest
+
+from companion.bench.speed import ray_cast_points_ne
+from companion.planner import (
+    CylinderDistance,
+    PlannerConfig,
+    PlannerState,
+    ScanDistanceField,
+    make_planner,
+)
+
+TREES = np.array([[4.0, 0.3, 0.5], [6.0, -1.5, 0.5], [7.0, 1.5, 0.5]])
+START = np.array([0.0, 0.0, -2.0])
+GOAL = np.array([12.0, 0.0, -2.0])
+PERIOD_S = 0.1
+
+
+def test_l0_equals_scp_without_svgd(seed):
+    svgd0 = PlannerConfig(kind="scp_svgd").with_changes(svgd={"iterations": 0})
+    plain = PlannerConfig(kind="scp")
+    a = make_planner(svgd0, np.random.default_rng(seed))
+    b = make_planner(plain, np.random.default_rng(seed))
+    state = PlannerState(START, np.zeros(3))
+    for _ in range(3):
+        ra, rb = (
+            a.plan(state, GOAL, CylinderDistance(TREES)),
+            b.plan(state, GOAL, CylinderDistance(TREES)),
+        )
+        np.testing.assert_array_equal(ra.controls_ned_m_s, rb.controls_ned_m_s)
+        np.testing.assert_array_equal(ra.samples_path_ned_m, rb.samples_path_ned_m)
+        a.shift(PERIOD_S)
+        b.shift(PERIOD_S)
+
+
+def test_result_shapes_and_path_consistency(rng):
+    planner = make_planner(PlannerConfig(kind="scp_svgd"), rng)
+    r = planner.plan(PlannerState(START, np.zeros(3)), GOAL, CylinderDistance(TREES))
+    assert r.controls_ned_m_s.shape == (150, 3)
+    assert r.path_ned_m.shape == (151, 3) and r.samples_path_ned_m.shape == (50, 151, 3)
+    assert r.sample_costs.shape == (50,) and 0.0 <= r.collision_free_share <= 1.0
+    np.testing.assert_allclose(r.path_ned_m[0], START)
+    np.testing.assert_allclose(np.diff(r.path_ned_m, axis=0) / r.dt_s, r.controls_ned_m_s)
+
+
+def test_shift_drops_flown_part(rng):
+    planner = make_planner(PlannerConfig(kind="mppi"), rng)
+    state = PlannerState(START, np.zeros(3))
+    before = planner.plan(state, GOAL, CylinderDistance(TREES)).controls_ned_m_s
+    planner.shift(5 * 0.05)
+    np.testing.assert_allclose(planner._lift(planner._mean)[:-5], before[5:])
+    np.testing.assert_allclose(planner._lift(planner._mean)[-5:], np.tile(before[-1], (5, 1)))
+
+
+def _fly(config, seed, sensing):
+    """Vehicle applies the first control each period; returns (reached, min clearance)."""
+    planner = make_planner(config, np.random.default_rng(seed))
+    truth = CylinderDistance(TREES)
+    pos, vel = START.copy(), np.zeros(3)
+    clearance = np.inf
+    for _ in range(220):
+        if sensing == "scan":
+            points = ray_cast_points_ne(TREES, pos[:2])
+            distances = ScanDistanceField.from_points(points, pos[:2])
+        else:
+            distances = truth
+        result = planner.plan(PlannerState(pos, vel), GOAL, distances)
+        vel = result.controls_ned_m_s[0]
+        pos = pos + vel * PERIOD_S
+        planner.shift(PERIOD_S)
+        clearance = min(clearance, float(truth.distance(pos)))
+        if np.linalg.norm(pos - GOAL) < 1.0:
+            return True, clearance
+    return False, clearance
+
+
+CONFIGS = {
+    "mppi": PlannerConfig(kind="mppi").with_changes(
+        mppi={"num_samples": 300, "temperature": 1000.0, "noise_sigma_m_s": (1.0, 1.0, 0.2)}
+    ),
+    "scp": PlannerConfig(kind="scp"),
+    "scp_svgd_analytic": PlannerConfig(kind="scp_svgd").with_changes(svgd={"gradient": "analytic"}),
+    "scp_svgd_numeric": PlannerConfig(kind="scp_svgd"),
+}
+
+
+@pytest.mark.parametrize(
+    "name, sensing",
+    [
+        ("mppi", "cylinders"),
+        ("mppi", "scan"),
+        ("scp", "cylinders"),
+        ("scp", "scan"),
+        ("scp_svgd_analytic", "cylinders"),
+        ("scp_svgd_numeric", "scan"),
+    ],
+)
+def test_closed_loop_reaches_goal_without_collision(name, sensing, seed):
+    reached, clearance = _fly(CONFIGS[name], seed, sensing)
+    assert reached
+    assert clearance > 0.3  # the vehicle radius: no collision
+
+
+WALL = np.array([[4.0, east, 0.4] for east in np.arange(-4.0, 4.01, 1.6)])
+
+
+def _wall_share(kind, seed):
+    planner = make_planner(PlannerConfig(kind=kind), np.random.default_rng(seed))
+    state = PlannerState(np.array([0.0, 0.3, -2.0]), np.zeros(3))
+    shares = [
+        planner.plan(
+            state, np.array([10.0, 0.0, -2.0]), CylinderDistance(WALL)
+        ).collision_free_share
+        for _ in range(3)
+    ]
+    return np.mean(shares[1:])  # after the warm start has turned toward the wall
+
+
+def test_svgd_raises_collision_free_share_at_a_wall():
+    seeds = range(8)
+    with_svgd = np.mean([_wall_share("scp_svgd", s) for s in seeds])
+    without = np.mean([_wall_share("scp", s) for s in seeds])
+    # measured: ~0.75 with SVGD vs ~0.53 without (8 seeds); demand a clear 0.1
+    assert with_svgd > without + 0.1
