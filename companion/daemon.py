@@ -26,8 +26,7 @@ import numpy as np
 from companion.autopilot import Autopilot
 from companion.flightlog import FlightLog
 from companion.link import events as ev
-from companion.perception import ObstacleScan, Perception, scan_to_points_ne
-from companion.perception.points import scan_bearings_ned_rad
+from companion.perception import ObstacleScan, Perception, min_clearance_raw, scan_to_points_ne
 from companion.planner.types import PlannerState, PlanResult
 from companion.state import VehicleStateTracker
 from companion.supervisor import (
@@ -184,7 +183,7 @@ class Daemon:
         self._next_plan_s = -math.inf
         self._planner_fault: str | None = None
         self._scan_age_ref_s: float | None = None
-        self._recent_hits: deque[tuple[float, np.ndarray]] = deque()  # (time, (2,) hit NE)
+        self._recent_hits: deque[tuple[float, np.ndarray]] = deque()  # (time, (P, 2) hits NE)
         self._last_status_s = -math.inf
         self.decision: Decision | None = None
         self.counters: dict[str, int] = {}
@@ -236,6 +235,9 @@ class Daemon:
                 )
             log.info("home set pos_ned_m=%s goal_ned_m=%s", np.round(pos, 2).tolist(),
                      None if self.goal_ned_m is None else np.round(self.goal_ned_m, 2).tolist())
+            if self.flightlog is not None:
+                self.flightlog.write("goal", odom.time_s, home_ned_m=pos,
+                                     goal_ned_m=self.goal_ned_m)
         if self._flying_since_s is not None and self._flight_end_s is None:
             if self._last_path_pos is not None:
                 self._path_length_m += float(np.linalg.norm(pos - self._last_path_pos))
@@ -254,17 +256,13 @@ class Daemon:
         if not accepted:
             return
         self._scan_age_ref_s = scan.time_s
-        hits = np.isfinite(scan.ranges_m)
-        if hits.any():
-            i = int(np.argmin(np.where(hits, scan.ranges_m, np.inf)))
-            bearing = float(scan_bearings_ned_rad(scan, pose.yaw_rad)[i])
-            r = float(scan.ranges_m[i])
-            hit = pose.pos_ned_m[:2] + r * np.array([math.cos(bearing), math.sin(bearing)])
-            self._recent_hits.append((scan.time_s, hit))
-            if self._flying_since_s is not None and self._flight_end_s is None:
-                self._min_clearance_m = min(self._min_clearance_m, r)
-        if self.flightlog is not None and hits.any():
-            points = scan_to_points_ne(scan, pose.pos_ned_m, pose.yaw_rad)  # (P, 2)
+        if not np.isfinite(scan.ranges_m).any():
+            return
+        points = scan_to_points_ne(scan, pose.pos_ned_m, pose.yaw_rad)  # (P, 2) raw hits
+        self._recent_hits.append((scan.time_s, points))
+        if self._flying_since_s is not None and self._flight_end_s is None:
+            self._min_clearance_m = min(self._min_clearance_m, min_clearance_raw(scan))
+        if self.flightlog is not None:
             self.flightlog.write("scan", scan.time_s, points_ne_m=np.round(points, 3))
 
     # ---------------------------------------------------------------- planner
@@ -343,13 +341,20 @@ class Daemon:
             )
 
     # ---------------------------------------------------------------- one tick
-    def _clearance(self, now_s: float, pos: np.ndarray | None) -> tuple[float, np.ndarray | None]:
-        while self._recent_hits and now_s - self._recent_hits[0][0] > self.params.guard_window_s:
+    def _raw_hits(self, now_s: float) -> np.ndarray | None:
+        """(H, 2) raw scan hits (north, east) of the scans of the last guard_window_s."""
+        window = self.params.guard_window_s
+        while len(self._recent_hits) > 1 and now_s - self._recent_hits[0][0] > window:
             self._recent_hits.popleft()
-        if pos is None or not self._recent_hits:
+        if not self._recent_hits or now_s - self._recent_hits[-1][0] > window:
+            return None
+        return np.concatenate([pts for _, pts in self._recent_hits])
+
+    @staticmethod
+    def _nearest(hits: np.ndarray | None, pos: np.ndarray | None) -> tuple[float, Any]:
+        if hits is None or pos is None or len(hits) == 0:
             return math.inf, None
-        hits = np.array([h for _, h in self._recent_hits])  # (H, 2)
-        d = np.linalg.norm(hits - pos[:2], axis=1)
+        d = np.linalg.norm(hits - pos[:2], axis=1)  # (H,)
         i = int(np.argmin(d))
         return float(d[i]), hits[i]
 
@@ -360,7 +365,8 @@ class Daemon:
         plan_vel = None
         if self._plan is not None:
             plan_vel = sample_plan(self._plan, self._plan_stamp_s, now_s)
-        clearance, nearest = self._clearance(now_s, pos)
+        hits = self._raw_hits(now_s)
+        clearance, nearest = self._nearest(hits, pos)
         scan_age = math.inf if self._scan_age_ref_s is None else max(
             0.0, now_s - self._scan_age_ref_s)
         return Observation(
@@ -379,6 +385,7 @@ class Daemon:
             planner_fault=self._planner_fault,
             clearance_m=clearance,
             nearest_hit_ne_m=nearest,
+            hits_ne_m=hits,
         )
 
     def _ensure_autopilot(self) -> None:
@@ -391,9 +398,10 @@ class Daemon:
             self.autopilot.observe(event)
         self._early_events.clear()
         sp = self.supervisor.params
-        self.supervisor.params = replace(sp, prestream_s=self.autopilot.needs_prestream_s)
-        log.warning("autopilot adapter kind=%s prestream_s=%.1f", kind,
-                    self.autopilot.needs_prestream_s)
+        # a little beyond the autopilot's minimum, so the first OFFBOARD request is accepted
+        prestream_s = self.autopilot.needs_prestream_s * 1.3
+        self.supervisor.params = replace(sp, prestream_s=prestream_s)
+        log.warning("autopilot adapter kind=%s prestream_s=%.1f", kind, prestream_s)
 
     def _request(self, req: Request) -> None:
         """One supervisor request, in the adapter's dialect (non-blocking)."""

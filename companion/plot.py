@@ -45,7 +45,7 @@ def log_tracks(path: str | Path) -> dict[str, np.ndarray]:
             path_ne.append(rec["pos_ned_m"][:2])
         elif kind == "scan" and rec.get("points_ne_m"):
             scan_ne.extend(p for p in rec["points_ne_m"] if p is not None and None not in p)
-        elif kind == "start" and rec.get("goal_ned_m"):
+        elif kind == "goal" and rec.get("goal_ned_m"):
             goal = rec["goal_ned_m"][:2]
     return {
         "path_ne": np.array(path_ne, dtype=float).reshape(-1, 2),

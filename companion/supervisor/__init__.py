@@ -1,6 +1,12 @@
 """The safety state machine: decides what setpoint, if any, goes out."""
 
-from companion.supervisor.limits import LimitParams, backaway_velocity, clamp_velocity
+from companion.supervisor.limits import (
+    LimitParams,
+    approach_speed_m_s,
+    backaway_velocity,
+    clamp_velocity,
+    limit_approach,
+)
 from companion.supervisor.machine import (
     ENGAGED,
     TERMINAL,
@@ -30,6 +36,8 @@ __all__ = [
     "SupervisorParams",
     "SystemdNotifier",
     "Transition",
+    "approach_speed_m_s",
     "backaway_velocity",
     "clamp_velocity",
+    "limit_approach",
 ]

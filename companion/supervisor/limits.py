@@ -18,19 +18,24 @@ class LimitParams:
     alt_max_m: float = 10.0
     alt_gain_1_s: float = 1.0  # vertical speed per metre of altitude-limit violation
     geofence_radius_m: float = 100.0
-    guard_clearance_m: float = 0.45  # raw scan hit closer than this: back away
+    guard_clearance_m: float = 0.5  # raw scan hit closer than this: back away
     guard_release_m: float = 0.2  # hysteresis before handing back to the planner
     guard_speed_m_s: float = 0.4
+    approach_stop_m: float = 0.7  # approach speed toward any raw hit reaches 0 here
+    approach_decel_m_s2: float = 1.5  # braking the approach limit assumes
+    approach_reaction_s: float = 0.4  # velocity lag + loop latency the approach limit assumes
+    approach_horizon_m: float = 5.0  # hits farther than this do not limit the approach
 
     def __post_init__(self) -> None:
         for name in (
             "speed_max_m_s", "vertical_speed_max_m_s", "alt_max_m", "alt_gain_1_s",
-            "geofence_radius_m", "guard_speed_m_s",
+            "geofence_radius_m", "guard_speed_m_s", "approach_decel_m_s2", "approach_horizon_m",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("alt_min_m", "guard_clearance_m", "guard_release_m"):
+        for name in ("alt_min_m", "guard_clearance_m", "guard_release_m", "approach_stop_m",
+                     "approach_reaction_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -79,3 +84,41 @@ def backaway_velocity(
         return vel
     vel[:2] = away / norm * lim.guard_speed_m_s
     return clamp_velocity(vel, pos_ned_m, lim)
+
+
+def approach_speed_m_s(distance_m: np.ndarray, lim: LimitParams) -> np.ndarray:
+    """Largest speed toward a hit at distance_m that can still stop by approach_stop_m.
+
+    Solves v * t_r + v^2 / (2 a) = d - d_stop for v >= 0 (0 when already inside d_stop).
+    """
+    a, t_r = lim.approach_decel_m_s2, lim.approach_reaction_s
+    free = np.maximum(np.asarray(distance_m, dtype=float) - lim.approach_stop_m, 0.0)
+    return -a * t_r + np.sqrt((a * t_r) ** 2 + 2.0 * a * free)
+
+
+def limit_approach(
+    vel_ned_m_s: np.ndarray, pos_ned_m: np.ndarray, hits_ne_m: np.ndarray | None,
+    lim: LimitParams,
+) -> np.ndarray:
+    """Remove the part of the velocity toward raw scan hits that could not stop in time.
+
+    vel_ned_m_s: (3,), pos_ned_m: (3,), hits_ne_m: (H, 2) -> (3,). Hits are taken nearest
+    first; the tangential part of the velocity is kept, so the vehicle can still slide past.
+    """
+    vel = np.asarray(vel_ned_m_s, dtype=float).copy()
+    if hits_ne_m is None or len(hits_ne_m) == 0:
+        return vel
+    rel = np.asarray(hits_ne_m, dtype=float) - np.asarray(pos_ned_m[:2], dtype=float)  # (H, 2)
+    dist = np.linalg.norm(rel, axis=1)  # (H,)
+    near = (dist < lim.approach_horizon_m) & (dist > 1e-6)
+    if not near.any():
+        return vel
+    rel, dist = rel[near], dist[near]
+    order = np.argsort(dist)
+    allowed = approach_speed_m_s(dist, lim)  # (H,)
+    for i in order:
+        n = rel[i] / dist[i]
+        toward = float(vel[:2] @ n)
+        if toward > allowed[i]:
+            vel[:2] -= (toward - allowed[i]) * n
+    return vel

@@ -23,7 +23,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from companion.supervisor.limits import LimitParams, backaway_velocity, clamp_velocity
+from companion.supervisor.limits import (
+    LimitParams,
+    backaway_velocity,
+    clamp_velocity,
+    limit_approach,
+)
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +149,7 @@ class Observation:
     planner_fault: str | None = None  # "overrun" / "exception: ..." / "non-finite" / None
     clearance_m: float = math.inf  # raw scan: distance from the vehicle to the nearest hit
     nearest_hit_ne_m: np.ndarray | None = None  # (2,) that hit, local north/east
+    hits_ne_m: np.ndarray | None = None  # (H, 2) recent raw hits for the approach limit
 
 
 @dataclass(frozen=True)
@@ -267,7 +273,8 @@ class Supervisor:
             assert obs.pos_ned_m is not None
             return backaway_velocity(obs.pos_ned_m, obs.nearest_hit_ne_m, lim)
         assert obs.plan_vel_ned_m_s is not None and obs.pos_ned_m is not None
-        return clamp_velocity(obs.plan_vel_ned_m_s, obs.pos_ned_m, lim)
+        vel = limit_approach(obs.plan_vel_ned_m_s, obs.pos_ned_m, obs.hits_ne_m, lim)
+        return clamp_velocity(vel, obs.pos_ned_m, lim)
 
     def _advance(self, obs: Observation) -> Setpoint:
         """The transition table; returns the setpoint kind for this tick."""

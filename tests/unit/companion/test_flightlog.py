@@ -11,7 +11,7 @@ from companion.plot import load_cylinders, log_tracks, plot_flight
 
 def write_log(path):
     with FlightLog(path, start_s=100.0, throttle_s={"scan": 0.5}) as fl:
-        fl.write("start", 100.0, goal_ned_m=np.array([5.0, 1.0, -1.5]))
+        fl.write("goal", 100.0, goal_ned_m=np.array([5.0, 1.0, -1.5]))
         for i in range(10):
             t = 100.0 + 0.1 * i
             fl.write("odometry", t, pos_ned_m=np.array([0.5 * i, 0.1 * i, -1.5]))
