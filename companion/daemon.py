@@ -18,12 +18,13 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
 
 from companion.autopilot import Autopilot
+from companion.config.mission import RateParams
 from companion.flightlog import FlightLog
 from companion.link import events as ev
 from companion.perception import ObstacleScan, Perception, min_clearance_raw, scan_to_points_ne
@@ -93,23 +94,19 @@ class Planner(Protocol):
 
 @dataclass(frozen=True)
 class DaemonParams:
-    """Loop rates and logging (Hz, seconds)."""
+    """Loop rates (the mission's ``rates:`` section) and the loop's own details (s, Hz)."""
 
-    setpoint_hz: float = 20.0
-    planner_hz: float = 10.0
-    planner_max_step_s: float = 0.5
+    rates: RateParams = field(default_factory=RateParams)
     face_travel: bool = False  # yaw rate so the nose points along the velocity
     yaw_gain_1_s: float = 1.5
     yaw_rate_max_rad_s: float = 1.0
     guard_window_s: float = 0.3  # raw hits this recent count for the clearance guard
-    status_interval_s: float = 1.0
     scan_log_interval_s: float = 0.5
     odometry_log_interval_s: float = 0.1
     planner_thread: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("setpoint_hz", "planner_hz", "planner_max_step_s", "yaw_gain_1_s",
-                     "yaw_rate_max_rad_s", "guard_window_s", "status_interval_s",
+        for name in ("yaw_gain_1_s", "yaw_rate_max_rad_s", "guard_window_s",
                      "scan_log_interval_s", "odometry_log_interval_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -277,10 +274,10 @@ class Daemon:
         started = time.perf_counter()
         try:
             with self._perception_lock:
-                field = self.perception.field(state.pos_ned_m[:2], now_s)
+                distances = self.perception.field(state.pos_ned_m[:2], now_s)
             if self._plan is not None:
                 self.planner.shift(max(0.0, stamp_s - self._plan_stamp_s))
-            plan = self.planner.plan(state, self.goal_ned_m, field)
+            plan = self.planner.plan(state, self.goal_ned_m, distances)
         except Exception as exc:  # any planner failure goes to the supervisor, never up
             return None, time.perf_counter() - started, f"exception: {type(exc).__name__}: {exc}"
         step_s = time.perf_counter() - started
@@ -297,17 +294,17 @@ class Daemon:
             if job.result is not None:
                 self._job = None
                 self._finish_plan(job, now_s)
-            elif now_s - job.started_s > p.planner_max_step_s and self._planner_fault is None:
+            elif now_s - job.started_s > p.rates.planner_step_max_s and self._planner_fault is None:
                 self._planner_fault = "overrun"
                 log.warning("planner overrun running_s=%.3f max_s=%.3f",
-                            now_s - job.started_s, p.planner_max_step_s)
+                            now_s - job.started_s, p.rates.planner_step_max_s)
         if not want_plan or self._job is not None or now_s < self._next_plan_s:
             return
         inp = self._planner_input(now_s)
         if inp is None:
             return
         state, stamp_s = inp
-        self._next_plan_s = max(self._next_plan_s + 1.0 / p.planner_hz, now_s)
+        self._next_plan_s = max(self._next_plan_s + 1.0 / p.rates.planner_hz, now_s)
         if self._executor is None:
             job = _PlanJob(None, now_s, stamp_s, self._run_planner(state, stamp_s, now_s))
             self._finish_plan(job, now_s)
@@ -319,7 +316,7 @@ class Daemon:
         assert job.result is not None
         plan, step_s, fault = job.result
         self._plan_step_s.append(step_s)
-        if fault is None and step_s > self.params.planner_max_step_s:
+        if fault is None and step_s > self.params.rates.planner_step_max_s:
             fault = "overrun"
         if fault is not None:
             if fault != self._planner_fault:
@@ -473,7 +470,8 @@ class Daemon:
         return float(np.clip(self.params.yaw_gain_1_s * err, -lim, lim))
 
     def _status_line(self, d: Decision, obs: Observation, now_s: float) -> None:
-        if now_s - self._last_status_s < self.params.status_interval_s:
+        hz = self.params.rates.status_hz
+        if hz <= 0 or now_s - self._last_status_s < 1.0 / hz:
             return
         self._last_status_s = now_s
         dist = (math.nan if obs.pos_ned_m is None or obs.goal_ned_m is None
@@ -494,7 +492,7 @@ class Daemon:
     # ---------------------------------------------------------------- run / exit
     def run(self, timeout_s: float | None = None, stop: threading.Event | None = None) -> str:
         """Tick at setpoint_hz until the supervisor is done, timeout or stop; returns reason."""
-        period = 1.0 / self.params.setpoint_hz
+        period = 1.0 / self.params.rates.setpoint_hz
         start = self.clock()
         next_tick = start
         self.notifier.ready("waiting for autopilot")

@@ -33,18 +33,6 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(message)
 
 
-def parse_goal(text: str) -> tuple[float, float, float]:
-    """"NORTH,EAST,ALT" (metres, altitude positive up) -> floats; ValueError if malformed."""
-    parts = text.split(",")
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise ValueError(f"--goal must be NORTH,EAST,ALT in metres, got {text!r}") from None
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise ValueError(f"--goal must be three finite numbers NORTH,EAST,ALT, got {text!r}")
-    return values  # type: ignore[return-value]
-
-
 def build_parser() -> argparse.ArgumentParser:
     codes = ", ".join(f"{code}={name}" for name, code in sorted(
         {n: c for n, c in EXIT_CODES.items()}.items(), key=lambda kv: kv[1]))
@@ -91,9 +79,9 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_check_config(args: argparse.Namespace) -> int:
-    from companion.config import check_config_main
+    from companion.config.check import check_config_main
 
-    return int(check_config_main([args.file]) or 0)
+    return check_config_main(args.file)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -101,8 +89,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.timeout_s is not None and not (math.isfinite(args.timeout_s) and args.timeout_s > 0):
         raise _UsageError(f"--timeout-s must be a positive number, got {args.timeout_s}")
-    goal = parse_goal(args.goal) if args.goal is not None else None
-    run = build_run(args.config, connect=args.connect, goal_nea=goal, log_dir=args.log_dir)
+    run = build_run(args.config, connect=args.connect, goal=args.goal, log_dir=args.log_dir,
+                    on_status=lambda text: print(text, file=sys.stderr, flush=True))
     stop = threading.Event()
 
     def _on_signal(signum: int, _frame: object) -> None:

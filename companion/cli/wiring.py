@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from companion.autopilot import AutopilotParams, make_autopilot
+from companion.config.mission import GoalConfig, load_mission
 from companion.daemon import Daemon, DaemonParams
+from companion.errors import ConfigError
 from companion.flightlog import FlightLog
 from companion.link.mavlink_link import MavlinkLink
 from companion.link.params import LinkParams
@@ -89,3 +91,41 @@ def build_daemon(
         goal_relative=goal_relative,
     )
     return Run(daemon, link, flightlog, notifier)
+
+
+def build_run(
+    config_path: str,
+    connect: str | None = None,
+    goal: str | None = None,
+    log_dir: str | None = None,
+    on_status=None,
+) -> Run:
+    """A Run from a mission YAML plus the command line's overrides; ConfigError if invalid."""
+    mission = load_mission(config_path).with_overrides(
+        connect=connect,
+        goal=GoalConfig.from_cli(goal) if goal is not None else None,
+        log_dir=log_dir,
+    )
+    if mission.goal is None:
+        raise ConfigError(f"{config_path}: no goal: add a goal section or pass --goal N,E,ALT")
+    if mission.logging.format != "jsonl":
+        raise ConfigError(f"{config_path}: logging.format: the flight log is written as jsonl; "
+                          f"{mission.logging.format!r} is not supported by the daemon")
+    logging.getLogger("companion").setLevel(mission.logging.level)
+    g = mission.goal
+    log.info("mission source=%s url=%s goal=%s,%s,%s relative=%s planner=%s", mission.source,
+             mission.connection.url, g.north_m, g.east_m, g.alt_m, g.relative,
+             mission.planner.kind)
+    return build_daemon(
+        mission.connection,
+        mission.autopilot,
+        mission.planner,
+        PerceptionParams(),
+        mission.supervisor,
+        DaemonParams(rates=mission.rates),
+        np.array([g.north_m, g.east_m, -g.alt_m]),
+        goal_relative=g.relative,
+        log_dir=mission.logging.dir,
+        resolved_config=mission.to_dict(),
+        on_status=on_status,
+    )

@@ -59,7 +59,7 @@ class Rig:
             self.link, lambda kind: make_autopilot(self.link, kind, clock=self.clock),
             planner or make_planner(cfg, np.random.default_rng(3)),
             Perception(), Supervisor(params or SupervisorParams()), GOAL,
-            DaemonParams(planner_thread=False, planner_hz=10.0),
+            DaemonParams(planner_thread=False),
             flightlog=None if self.log_path is None else FlightLog(self.log_path, 100.0),
             clock=self.clock,
         )
