@@ -142,7 +142,6 @@ def _fault_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         return FaultParams(**over)
     except ValueError as exc:
         parser.error(str(exc))
-        raise
 
 
 def _install_stop(stop) -> None:
@@ -165,8 +164,6 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if not args.connect:
         parser.error("--connect URL is required (e.g. udpout:127.0.0.1:14540)")
     faults_p = _fault_params(args, parser)
-    if args.lidar_dropout is not None and args.lidar_dropout > 1:
-        parser.error("--lidar-dropout must be in [0, 1]")
     try:
         world = load_world(args.world)
     except WorldError as exc:

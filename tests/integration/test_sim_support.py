@@ -85,3 +85,9 @@ def command(conn: Any, cmd: int, *params: float, target: int = 1, timeout_s: flo
     p = list(params) + [0.0] * (7 - len(params))
     conn.mav.command_long_send(target, 1, cmd, 0, *p)
     return wait_msg(conn, "COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+
+
+def drain(conn: Any) -> None:
+    """Discard everything already received (so the next wait_msg sees fresh data)."""
+    while conn.recv_match(blocking=False) is not None:
+        pass
