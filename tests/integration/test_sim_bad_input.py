@@ -3,7 +3,6 @@ setpoints, commands targeted at another system, commands from another system id,
 commands. Each is ignored or refused with an ACK and a log line; the bridge keeps answering."""
 
 import math
-import os
 import struct
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -18,20 +17,23 @@ def _mavlink2_frame(msgid: int, payload: bytes, seq: int = 0) -> bytes:
     return header + payload + b"\x00\x00"
 
 
-def test_bridge_survives_bad_input(tmp_path):
+def test_bridge_survives_bad_input(tmp_path, rng):
     port = free_udp_port()
     conn = client(port)
     args = ["--world", "forest_b", "--autopilot", "px4", "--connect", f"udpout:127.0.0.1:{port}",
             "--speed", "2", "--boot-time", "0.5", "--log-level", "INFO"]
     with SimProcess(args, tmp_path / "sim.log") as sim:
         wait_msg(conn, "HEARTBEAT", 5.0)
-        # garbage, a truncated real packet, an unknown message id
-        conn.write(os.urandom(300))
-        conn.write(b"\xfd\x09\x00\x00")
+        # line noise, a truncated header, a truncated real packet, an unknown message id;
+        # each followed by a quiet line (zeros) longer than any frame so the parser resyncs,
+        # as it would on a serial link
+        quiet = bytes(300)
+        conn.write(rng.integers(0, 256, 300, dtype="u1").tobytes() + quiet)
+        conn.write(b"\xfd\x09\x00\x00" + quiet)
         good = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         packet = good.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(good)
-        conn.write(packet[: len(packet) // 2])
-        conn.write(_mavlink2_frame(60001, b"\x01\x02\x03"))
+        conn.write(packet[: len(packet) // 2] + quiet)
+        conn.write(_mavlink2_frame(60001, b"\x01\x02\x03") + quiet)
         # NaN velocity setpoint
         conn.mav.set_position_target_local_ned_send(0, 1, 1, 1, 0x0DC7, 0, 0, 0, math.nan, 0, 0,
                                                     0, 0, 0, 0, 0)
