@@ -23,9 +23,9 @@ class Px4Autopilot(Autopilot):
 
     @property
     def needs_prestream_s(self) -> float:
-        """PX4 refuses OFFBOARD unless setpoints already arrive; a second is what MAVSDK and
-        the PX4 docs use."""
-        return 1.0
+        """PX4 refuses OFFBOARD unless setpoints have already arrived for about a second (PX4
+        docs, MAVSDK); half a second more so the switch is not a race with its counter."""
+        return 1.5
 
     def request_offboard(self) -> PendingCommand:
         return self._set_mode(self._base_mode(), PX4_MAIN_OFFBOARD, 0.0, "offboard")

@@ -36,6 +36,7 @@ TYPE_MASK_VELOCITY = 0x0DC7            # ignore position, acceleration, yaw, yaw
 TYPE_MASK_VELOCITY_YAW_RATE = 0x05C7   # ... but use the yaw rate
 ODOMETRY_PREFERRED_S = 1.0             # auto source: ODOMETRY wins if seen this recently
 STRANGER_LOG_INTERVAL_S = 5.0
+HOME_REQUEST_INTERVAL_S = 1.0
 MAX_MESSAGES_PER_POLL = 2000
 SENSOR_MESSAGES = frozenset({"OBSTACLE_DISTANCE", "DISTANCE_SENSOR"})
 _AUTOPILOT_KIND = {
@@ -101,6 +102,8 @@ class MavlinkLink:
         self._attitude: tuple[float, float] | None = None   # (arrival_s, yaw_rad)
         self._last_odometry_msg_s = -math.inf
         self._landed: str | None = None
+        self._home_seen = False
+        self._next_home_request_s = -math.inf
         self._next_stranger_log_s = -math.inf
         self._reader: Callable[[mavutil.mavfile], list | None] = self._read_stream
         self._scan_codec: tuple[Callable, Callable, type[Exception]] | None = None
@@ -237,6 +240,7 @@ class MavlinkLink:
             self._set_connected(
                 False, f"no heartbeat for {self.params.link_timeout_s:g} s", out
             )
+        self._request_home(now)
         if self._conn is not None and now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + 1.0 / self.params.heartbeat_hz
             self._send(
@@ -246,6 +250,15 @@ class MavlinkLink:
                 0,
                 0,
                 mavlink.MAV_STATE_ACTIVE,
+            )
+
+    def _request_home(self, now: float) -> None:
+        """HOME_POSITION once per connection, asked again every HOME_REQUEST_INTERVAL_S
+        until it arrives (an autopilot still booting refuses)."""
+        if self._connected and not self._home_seen and now >= self._next_home_request_s:
+            self._next_home_request_s = now + HOME_REQUEST_INTERVAL_S
+            self.send_command_long(
+                mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)
             )
 
     def _drain(self, out: list) -> None:
@@ -465,6 +478,7 @@ class MavlinkLink:
         )
 
     def _on_home_position(self, msg: object, now: float) -> ev.HomePosition:
+        self._home_seen = True
         return ev.HomePosition(
             time_s=now, alt_amsl_m=msg.altitude / 1e3, pos_ned_m=(msg.x, msg.y, msg.z)
         )
@@ -562,9 +576,8 @@ class MavlinkLink:
                 self.send_command_long(
                     mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / rate_hz)
                 )
-        self.send_command_long(
-            mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)
-        )
+        self._home_seen = False
+        self._next_home_request_s = -math.inf
 
     def send_command_long(
         self, command: int, params: Sequence[float] = (), confirmation: int = 0

@@ -64,7 +64,7 @@ def test_factory_picks_adapter_and_refuses_unknown(clock):
 def test_px4_offboard_request_when_armed(clock):
     link, ap = setup("px4", clock)
     ap.observe(status("px4", px4_custom_mode(4, 3), armed=True))
-    assert ap.needs_prestream_s == 1.0 and not ap.is_offboard()
+    assert ap.needs_prestream_s == 1.5 and not ap.is_offboard()
     ap.request_offboard()
     cmd = link.commands()[-1].fields
     assert cmd["command"] == mavlink.MAV_CMD_DO_SET_MODE
