@@ -106,6 +106,21 @@ class ArduPilot(Autopilot):
     def result_refused(self) -> int:
         return mavlink.MAV_RESULT_FAILED
 
+    def base_mode(self) -> int:
+        """As Copter's send_heartbeat: STABILIZE always, GUIDED for position modes, never AUTO."""
+        b = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode in _POSITION_MODES:
+            b |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.armed:
+            b |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        return b
+
+    def system_status(self) -> int:
+        if not self.booted:
+            return mavlink.MAV_STATE_BOOT
+        landed = self.sim.vehicle.on_ground
+        return mavlink.MAV_STATE_STANDBY if landed else mavlink.MAV_STATE_ACTIVE
+
     def boot_text(self) -> str:
         return "EKF3 IMU0 is using GPS"
 
