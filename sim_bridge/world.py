@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,8 @@ import yaml
 WORLD_KEYS = ("name", "cylinders", "start", "goal")
 WORLDS_DIR_ENV = "SCP_SIM_WORLDS_DIR"
 PACKAGE_WORLDS_DIR = Path(__file__).resolve().parent.parent / "configs" / "worlds"
+# Where a non-editable install puts the presets (pyproject data-files).
+INSTALLED_WORLDS_DIR = Path(sys.prefix) / "share" / "scp-companion" / "worlds"
 
 
 class WorldError(ValueError):
@@ -146,6 +149,7 @@ def worlds_dirs() -> list[Path]:
     if env:
         dirs.append(Path(env))
     dirs.append(PACKAGE_WORLDS_DIR)
+    dirs.append(INSTALLED_WORLDS_DIR)
     return dirs
 
 
