@@ -74,7 +74,8 @@ def build_daemon(
             throttle_s={"scan": daemon_params.scan_log_interval_s,
                         "odometry": daemon_params.odometry_log_interval_s},
         )
-        flightlog.write("start", start_s, goal_ned_m=goal_ned_m, goal_relative=goal_relative,
+        flightlog.write("start", start_s, monotonic_s=start_s, goal_ned_m=goal_ned_m,
+                        goal_relative=goal_relative,
                         config=resolved_config or {})
         log.info("flight log path=%s", flightlog.path)
     daemon = Daemon(

@@ -1,0 +1,284 @@
+"""End to end: `scp-sim` and `scp-companion run` as separate processes over UDP loopback.
+
+Between them sits a tiny MAVLink relay (this file) that forwards datagrams both ways, notes
+when each message id last went from the daemon to the autopilot (so a test can tell when the
+last setpoint arrived, on the test's own clock), and can drop chosen message ids for a while
+(a LiDAR outage). Every flight is real time and short; all are marked slow.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+MSG_SET_POSITION_TARGET_LOCAL_NED = 84
+MSG_OBSTACLE_DISTANCE = 330
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def mavlink_msgid(data: bytes) -> int | None:
+    """Message id of a MAVLink 1 or 2 datagram (one message per datagram, as pymavlink sends)."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | (data[8] << 8) | (data[9] << 16)
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return None
+
+
+class Relay:
+    """UDP relay: the sim sends to ``sim_port``; the daemon listens on ``daemon_port``."""
+
+    def __init__(self, daemon_port: int) -> None:
+        self.sim_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sim_sock.bind(("127.0.0.1", 0))
+        self.sim_port = self.sim_sock.getsockname()[1]
+        self.daemon_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.daemon_sock.bind(("127.0.0.1", 0))
+        self.daemon_addr = ("127.0.0.1", daemon_port)
+        self.sim_addr: tuple[str, int] | None = None
+        self.drop_to_daemon: set[int] = set()
+        self.last_from_daemon_s: dict[int, float] = {}
+        self.count_from_daemon: dict[int, int] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        socks = [self.sim_sock, self.daemon_sock]
+        while not self._stop.is_set():
+            ready, _, _ = select.select(socks, [], [], 0.05)
+            for sock in ready:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except OSError:
+                    continue
+                mid = mavlink_msgid(data)
+                if sock is self.sim_sock:
+                    self.sim_addr = addr
+                    if mid not in self.drop_to_daemon:
+                        self.daemon_sock.sendto(data, self.daemon_addr)
+                else:
+                    now = time.monotonic()
+                    if mid is not None:
+                        self.last_from_daemon_s[mid] = now
+                        self.count_from_daemon[mid] = self.count_from_daemon.get(mid, 0) + 1
+                    if self.sim_addr is not None:
+                        self.sim_sock.sendto(data, self.sim_addr)
+
+    def setpoints(self) -> int:
+        return self.count_from_daemon.get(MSG_SET_POSITION_TARGET_LOCAL_NED, 0)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+        self.sim_sock.close()
+        self.daemon_sock.close()
+
+
+class Flight:
+    """One scp-sim + scp-companion pair through a relay; cleans both up."""
+
+    def __init__(self, tmp: Path, autopilot: str = "px4", world: str = "forest_a",
+                 goal: str = "18,0,1.5", sim_args: tuple[str, ...] = (),
+                 config: Path | None = None, timeout_s: float = 90.0, gcs: bool = False):
+        self.tmp = tmp
+        self.daemon_port = free_udp_port()
+        self.relay = Relay(self.daemon_port)
+        self.record = tmp / "record.json"
+        self.summary = tmp / "summary.json"
+        self.gcs_port = free_udp_port() if gcs else None
+        boot = "2" if autopilot == "ardupilot" else "1"
+        sim_cmd = [str(BIN / "scp-sim"), "--world", world, "--autopilot", autopilot,
+                   "--connect", f"udpout:127.0.0.1:{self.relay.sim_port}",
+                   "--record", str(self.record), "--boot-time", boot, "--log-level", "WARNING",
+                   *sim_args]
+        if self.gcs_port is not None:
+            sim_cmd += ["--gcs", f"udpout:127.0.0.1:{self.gcs_port}"]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.sim_log = open(tmp / "sim.log", "w")  # noqa: SIM115 - closed in finish()
+        self.sim = subprocess.Popen(sim_cmd, stdout=self.sim_log, stderr=subprocess.STDOUT,
+                                    env=env, cwd=REPO)
+        cmd = [str(BIN / "scp-companion"), "run",
+               "--config", str(config or REPO / "configs" / "sim.yaml"),
+               "--connect", f"udpin:127.0.0.1:{self.daemon_port}", "--goal", goal,
+               "--log-dir", str(tmp / "logs"), "--summary-json", str(self.summary),
+               "--timeout-s", str(timeout_s)]
+        self.out = open(tmp / "companion.out", "w")  # noqa: SIM115 - closed in finish()
+        self.err = open(tmp / "companion.err", "w")  # noqa: SIM115
+        self.companion = subprocess.Popen(cmd, stdout=self.out, stderr=self.err, env=env,
+                                          cwd=REPO)
+
+    def wait(self, timeout_s: float = 120.0) -> int:
+        try:
+            return self.companion.wait(timeout_s)
+        finally:
+            self.finish()
+
+    def finish(self) -> None:
+        for proc in (self.companion, self.sim):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+        self.relay.close()
+        for fh in (self.sim_log, self.out, self.err):
+            fh.close()
+
+    def sim_record(self) -> dict:
+        return json.loads(self.record.read_text())["summary"]
+
+    def daemon_summary(self) -> dict:
+        return json.loads(self.summary.read_text())
+
+    def flight_log(self) -> list[dict]:
+        logs = sorted((self.tmp / "logs").glob("flight-*.jsonl"))
+        assert logs, "no flight log written"
+        return [json.loads(line) for line in logs[-1].read_text().splitlines() if line.strip()]
+
+    def states(self) -> list[str]:
+        return [r["to_state"] for r in self.flight_log() if r["kind"] == "state"]
+
+    def wait_for_state(self, state: str, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.companion.poll() is not None:
+                raise AssertionError(f"daemon exited before {state}: {self.tail()}")
+            logs = sorted((self.tmp / "logs").glob("flight-*.jsonl"))
+            if logs and f'"to_state":"{state}"' in logs[-1].read_text():
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"no {state} within {timeout_s} s: {self.tail()}")
+
+    def tail(self) -> str:
+        if not self.err.closed:
+            self.err.flush()
+        return (self.tmp / "companion.err").read_text()[-1500:]
+
+
+def check_clean_arrival(f: Flight, rc: int) -> dict:
+    assert rc == 0, f.tail()
+    s = f.daemon_summary()
+    assert s["reached"] and s["reason"] == "reached"
+    rec = f.sim_record()
+    assert rec["collisions"] == 0
+    assert rec["final_goal_distance_m"] < 1.0
+    return s
+
+
+@pytest.mark.slow
+def test_px4_flies_forest_a_to_the_goal(tmp_path):
+    f = Flight(tmp_path, "px4")
+    s = check_clean_arrival(f, f.wait())
+    assert s["path_length_m"] >= 17.0 and s["planner_hz_median"] > 3
+    assert s["min_clearance_m"] is not None and s["min_clearance_m"] > 0.3
+
+
+@pytest.mark.slow
+def test_ardupilot_flies_forest_a_to_the_goal(tmp_path):
+    f = Flight(tmp_path, "ardupilot")
+    check_clean_arrival(f, f.wait())
+    assert "ARRIVED" in f.states()
+
+
+@pytest.mark.slow
+def test_pilot_takeover_stops_setpoints_at_once(tmp_path):
+    from pymavlink import mavutil
+
+    f = Flight(tmp_path, "px4", gcs=True)
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{f.gcs_port}", source_system=255,
+                                     source_component=190)
+    try:
+        assert gcs.wait_heartbeat(timeout=20), "no HEARTBEAT on the ground-station endpoint"
+        f.wait_for_state("FLYING", 60.0)
+        time.sleep(3.0)
+        assert f.relay.setpoints() > 20
+        # POSCTL (main mode 3): the pilot takes the sticks
+        base = mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | \
+            mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        sent_s = time.monotonic()
+        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 0,
+                                  base, 3, 0, 0, 0, 0, 0)
+        rc = f.companion.wait(30)
+        time.sleep(2.0)
+        last_s = f.relay.last_from_daemon_s[MSG_SET_POSITION_TARGET_LOCAL_NED]
+        n_after_exit = f.relay.setpoints()
+        time.sleep(1.0)
+        assert f.relay.setpoints() == n_after_exit, "setpoints resumed after takeover"
+    finally:
+        f.finish()
+        gcs.close()
+    print(f"takeover: last setpoint {1e3 * (last_s - sent_s):.0f} ms after the mode command")
+    assert rc == 4, f.tail()
+    assert last_s - sent_s < 0.3, f"last setpoint {last_s - sent_s:.3f} s after the mode change"
+    assert f.daemon_summary()["reason"] == "pilot_takeover"
+    assert "PILOT" in f.states()
+
+
+@pytest.mark.slow
+def test_lidar_outage_brakes_and_flight_resumes(tmp_path):
+    f = Flight(tmp_path, "px4")
+    try:
+        f.wait_for_state("FLYING", 60.0)
+        time.sleep(3.0)
+        f.relay.drop_to_daemon.add(MSG_OBSTACLE_DISTANCE)
+        f.wait_for_state("BRAKING", 2.0)
+        time.sleep(1.0)
+        f.relay.drop_to_daemon.discard(MSG_OBSTACLE_DISTANCE)
+        rc = f.companion.wait(90)
+    finally:
+        f.finish()
+    check_clean_arrival(f, rc)
+    log = f.flight_log()
+    states = [r for r in log if r["kind"] == "state"]
+    i = next(i for i, r in enumerate(states) if r["to_state"] == "BRAKING")
+    assert "stale_scan" in states[i]["reason"]
+    assert states[i + 1]["to_state"] == "FLYING"
+    braking_t = states[i]["t"]
+    resumed_t = states[i + 1]["t"]
+    zero = [r for r in log if r["kind"] == "setpoint" and braking_t <= r["t"] < resumed_t]
+    assert zero and all(r["vel_ned_m_s"] == [0.0, 0.0, 0.0] for r in zero)
+
+
+@pytest.mark.slow
+def test_link_drop_autopilot_holds_daemon_does_not_reengage(tmp_path):
+    # sim seconds: boot 1 s, takeoff, engage at about 5-6 s; drop the link for 4 s at 10 s
+    f = Flight(tmp_path, "px4", sim_args=("--link-drop", "10:4"))
+    rc = f.wait(90)
+    assert rc == 5, f.tail()
+    assert f.daemon_summary()["reason"] == "link_lost"
+    assert f.sim_record()["collisions"] == 0
+    events = json.loads(f.record.read_text())["events"]
+    modes = [e["text"] for e in events if e["kind"] == "mode"]
+    assert any(m.startswith("OFFBOARD ->") for m in modes), modes  # autopilot failed over
+
+
+@pytest.mark.slow
+def test_link_drop_reengages_when_configured(tmp_path):
+    cfg = tmp_path / "mission.yaml"
+    text = (REPO / "configs" / "sim.yaml").read_text()
+    cfg.write_text(text.replace("reengage_after_link_loss: false",
+                                "reengage_after_link_loss: true"))
+    f = Flight(tmp_path, "px4", sim_args=("--link-drop", "10:4"), config=cfg)
+    check_clean_arrival(f, f.wait(120))
+    states = f.states()
+    assert "WAIT_LINK" in states[2:] and states.count("FLYING") >= 2
