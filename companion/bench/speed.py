@@ -99,19 +99,25 @@ def cases() -> list[Case]:
     return rows
 
 
-def time_case(config: PlannerConfig, distances: ObstacleDistance, repeats: int) -> list[float]:
-    """Seconds per warm-started plan() call, ``repeats`` calls after 3 warm-up calls."""
+def time_case(
+    config: PlannerConfig, distances: ObstacleDistance, repeats: int
+) -> tuple[list[float], list[float]]:
+    """(wall s, thread CPU s) per warm-started plan() call, ``repeats`` calls after 3 warm-ups.
+
+    On a shared machine the wall time includes waiting for a core; the thread CPU time does not.
+    """
     planner = make_planner(config, np.random.default_rng(0))
     state = PlannerState(START_NED_M, np.zeros(3))
-    times = []
+    wall, cpu = [], []
     for i in range(repeats + 3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         planner.plan(state, GOAL_NED_M, distances)
-        elapsed = time.perf_counter() - t0
+        t1, c1 = time.perf_counter(), time.thread_time()
         planner.shift(0.1)
         if i >= 3:
-            times.append(elapsed)
-    return times
+            wall.append(t1 - t0)
+            cpu.append(c1 - c0)
+    return wall, cpu
 
 
 def run(repeats: int) -> dict:
@@ -128,9 +134,11 @@ def run(repeats: int) -> dict:
     for case in cases():
         row = {"planner": case.label}
         for name, distances in models.items():
-            med = float(np.median(time_case(case.config, distances, repeats)))
+            wall, cpu = time_case(case.config, distances, repeats)
+            med = float(np.median(wall))
             row[f"{name}_ms"] = round(med * 1e3, 3)
             row[f"{name}_hz"] = round(1.0 / med, 1)
+            row[f"{name}_cpu_ms"] = round(float(np.median(cpu)) * 1e3, 3)
         rows.append(row)
     return {
         "repeats": repeats,
@@ -142,7 +150,8 @@ def run(repeats: int) -> dict:
 
 
 def format_table(result: dict) -> str:
-    head = f"{'planner':36s} {'cyl ms':>8s} {'cyl Hz':>8s} {'scan ms':>8s} {'scan Hz':>8s}"
+    cols = ("cyl ms", "cyl Hz", "cyl cpu", "scan ms", "scan Hz", "scan cpu")
+    head = f"{'planner':34s}" + "".join(f"{c:>9s}" for c in cols)
     lines = [
         f"median of {result['repeats']} steps, single thread; {result['cylinders']} cylinders; "
         f"scan field from {result['scan_points']} points built in {result['field_build_ms']} ms",
@@ -151,9 +160,13 @@ def format_table(result: dict) -> str:
     ]
     for r in result["rows"]:
         lines.append(
-            f"{r['planner']:36s} {r['cylinders_ms']:8.2f} {r['cylinders_hz']:8.1f} "
-            f"{r['scan_field_ms']:8.2f} {r['scan_field_hz']:8.1f}"
+            f"{r['planner']:34s}"
+            + "".join(
+                f"{r[f'{m}_ms']:9.2f}{r[f'{m}_hz']:9.1f}{r[f'{m}_cpu_ms']:9.2f}"
+                for m in ("cylinders", "scan_field")
+            )
         )
+    lines.append("ms: median wall time per step; Hz = 1000 / ms; cpu: median thread CPU ms")
     return "\n".join(lines)
 
 

@@ -21,12 +21,18 @@ from companion.planner.params import CostParams
 def goal_cost(pos: np.ndarray, goal_ned_m: np.ndarray, q: np.ndarray) -> np.ndarray:
     """sum_t dx' Q dx with Q = diag(q); pos (..., T+1, 3)."""
     dx = pos[..., 1:, :] - goal_ned_m
-    return ((dx * dx) @ q).sum(axis=-1)
+    return _weighted_sum(dx * dx, q)
 
 
 def control_cost(ctrl: np.ndarray, r: np.ndarray) -> np.ndarray:
     """sum_t 0.5 u' R u with R = diag(r); ctrl (..., T, 3)."""
-    return 0.5 * ((ctrl * ctrl) @ r).sum(axis=-1)
+    return 0.5 * _weighted_sum(ctrl * ctrl, r)
+
+
+def _weighted_sum(sq: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """sum_t sum_j w_j sq[..., t, j] as one matrix-vector product over the flattened (t, j)."""
+    T = sq.shape[-2]
+    return sq.reshape(*sq.shape[:-2], 3 * T) @ np.tile(w, T)
 
 
 def speed_cost(ctrl: np.ndarray, speed_max_m_s: float, w_v: float) -> np.ndarray:

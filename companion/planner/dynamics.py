@@ -38,7 +38,10 @@ class PointMassDynamics:
     def rollout(self, origin: np.ndarray, ctrl_ned_m_s: np.ndarray) -> np.ndarray:
         """Predicted positions. origin (T+1, 3), ctrl (..., T, 3) -> pos (..., T+1, 3)."""
         if self.params.model == "velocity":
-            moved = np.cumsum(ctrl_ned_m_s, axis=-2) * self.params.dt_s
-            first = np.broadcast_to(origin[0], (*ctrl_ned_m_s.shape[:-2], 1, 3))
-            return np.concatenate([first, origin[1:] + moved], axis=-2)
+            pos = np.empty((*ctrl_ned_m_s.shape[:-2], ctrl_ned_m_s.shape[-2] + 1, 3))
+            pos[..., 0, :] = origin[0]
+            np.cumsum(ctrl_ned_m_s, axis=-2, out=pos[..., 1:, :])
+            pos[..., 1:, :] *= self.params.dt_s
+            pos[..., 1:, :] += origin[1:]
+            return pos
         return origin + self.control_matrix @ ctrl_ned_m_s
