@@ -82,6 +82,10 @@ class Relay:
                     if self.sim_addr is not None:
                         self.sim_sock.sendto(data, self.sim_addr)
 
+    def inject_to_daemon(self, data: bytes) -> None:
+        """Send raw bytes to the daemon from the autopilot's address (as if the sim sent them)."""
+        self.daemon_sock.sendto(data, self.daemon_addr)
+
     def setpoints(self) -> int:
         return self.count_from_daemon.get(MSG_SET_POSITION_TARGET_LOCAL_NED, 0)
 
