@@ -27,7 +27,13 @@ from companion.autopilot import Autopilot
 from companion.config.mission import RateParams
 from companion.flightlog import FlightLog
 from companion.link import events as ev
-from companion.perception import ObstacleScan, Perception, min_clearance_raw, scan_to_points_ne
+from companion.perception import (
+    ObstacleScan,
+    Perception,
+    ScanAssembler,
+    min_clearance_raw,
+    scan_to_points_ne,
+)
 from companion.planner.types import PlannerState, PlanResult
 from companion.state import VehicleStateTracker
 from companion.supervisor import (
@@ -104,13 +110,15 @@ class DaemonParams:
     yaw_gain_1_s: float = 1.5
     yaw_rate_max_rad_s: float = 1.0
     guard_window_s: float = 0.3  # raw hits this recent count for the clearance guard
+    scan_assembly_window_s: float = 0.1  # fine-mode messages this close form one revolution
     heartbeat_request_hz: float = 10.0  # asked of the autopilot: a mode change is seen fast
     scan_log_interval_s: float = 0.5
     odometry_log_interval_s: float = 0.1
     planner_thread: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("yaw_gain_1_s", "yaw_rate_max_rad_s", "guard_window_s", "heartbeat_request_hz",
+        for name in ("yaw_gain_1_s", "yaw_rate_max_rad_s", "guard_window_s",
+                     "scan_assembly_window_s", "heartbeat_request_hz",
                      "scan_log_interval_s", "odometry_log_interval_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -174,6 +182,7 @@ class Daemon:
         self.goal_ned_m: np.ndarray | None = None if goal_relative else self._goal_input
         self.home_ned_m: np.ndarray | None = None
         self._perception_lock = threading.Lock()
+        self._assembler = ScanAssembler(params.scan_assembly_window_s)
         self._executor = (
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="planner")
             if params.planner_thread else None
@@ -211,7 +220,8 @@ class Daemon:
         elif not isinstance(event, ObstacleScan | ev.Odometry | ev.CommandAck):
             self._early_events[type(event)] = event
         if isinstance(event, ObstacleScan):
-            self._on_scan(event)
+            for scan in self._assemble(event):
+                self._on_scan(scan)
             return
         if isinstance(event, ev.Odometry):
             self._on_odometry(event)
@@ -253,6 +263,13 @@ class Daemon:
         if self.flightlog is not None:
             self.flightlog.write("odometry", odom.time_s, pos_ned_m=pos,
                                  vel_ned_m_s=odom.vel_ned_m_s, yaw_rad=odom.yaw_rad)
+
+    def _assemble(self, scan: ObstacleScan) -> list[ObstacleScan]:
+        """Whole revolutions from one OBSTACLE_DISTANCE scan (fine mode sends a revolution as
+        several messages); a one-beam DISTANCE_SENSOR scan passes straight through."""
+        if scan.bearings_rad.shape[0] < 2:
+            return [scan]
+        return self._assembler.add_scan(scan)
 
     def _on_scan(self, scan: ObstacleScan) -> None:
         pose = self.state.pose_at(scan.time_s)

@@ -198,6 +198,15 @@ def test_px4_flies_forest_a_to_the_goal(tmp_path):
 
 
 @pytest.mark.slow
+def test_px4_flies_forest_a_with_a_fine_mode_lidar(tmp_path):
+    # 4 OBSTACLE_DISTANCE messages per revolution: the daemon must assemble them
+    f = Flight(tmp_path, "px4", sim_args=("--lidar-fine",))
+    s = check_clean_arrival(f, f.wait())
+    assert s["min_clearance_m"] is not None and s["min_clearance_m"] > 0.3
+    assert not any(k.startswith("scan_") for k in s["rejected"]), s["rejected"]
+
+
+@pytest.mark.slow
 def test_ardupilot_flies_forest_a_to_the_goal(tmp_path):
     f = Flight(tmp_path, "ardupilot")
     check_clean_arrival(f, f.wait())
