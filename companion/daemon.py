@@ -50,9 +50,6 @@ from companion.supervisor import (
 
 log = logging.getLogger(__name__)
 
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAVLINK_MSG_ID_HEARTBEAT = 0
-
 # Exit codes of `scp-companion run` (documented in its --help).
 EXIT_CODES: dict[str, int] = {
     "reached": 0,
@@ -111,15 +108,13 @@ class DaemonParams:
     yaw_rate_max_rad_s: float = 1.0
     guard_window_s: float = 0.3  # raw hits this recent count for the clearance guard
     scan_assembly_window_s: float = 0.1  # fine-mode messages this close form one revolution
-    heartbeat_request_hz: float = 10.0  # asked of the autopilot: a mode change is seen fast
     scan_log_interval_s: float = 0.5
     odometry_log_interval_s: float = 0.1
     planner_thread: bool = True
 
     def __post_init__(self) -> None:
         for name in ("yaw_gain_1_s", "yaw_rate_max_rad_s", "guard_window_s",
-                     "scan_assembly_window_s", "heartbeat_request_hz",
-                     "scan_log_interval_s", "odometry_log_interval_s"):
+                     "scan_assembly_window_s", "scan_log_interval_s", "odometry_log_interval_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
@@ -227,13 +222,6 @@ class Daemon:
             self._on_odometry(event)
         elif isinstance(event, ev.StatusText):
             log.info("autopilot says severity=%d text=%s", event.severity, event.text)
-        elif isinstance(event, ev.LinkStatus) and event.connected:
-            # HEARTBEAT carries the mode; at its default 1 Hz a pilot takeover would be seen
-            # up to a second late, so ask for it faster (PX4 and ArduPilot honour this)
-            self.link.send_command_long(
-                MAV_CMD_SET_MESSAGE_INTERVAL,
-                (MAVLINK_MSG_ID_HEARTBEAT, 1e6 / self.params.heartbeat_request_hz),
-            )
         elif isinstance(event, ev.CommandAck):
             level = logging.INFO if event.result == 0 else logging.WARNING
             log.log(level, "command ack command=%s result=%s", event.command_name,

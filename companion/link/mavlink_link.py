@@ -561,9 +561,13 @@ class MavlinkLink:
         return True
 
     def _request_streams(self) -> None:
-        """SET_MESSAGE_INTERVAL for what the planner needs; HOME_POSITION once."""
+        """SET_MESSAGE_INTERVAL for what the planner and supervisor need; HOME_POSITION once.
+
+        HEARTBEAT carries the mode; at its default 1 Hz a pilot takeover would be seen up to a
+        second late, so it is asked for faster too (PX4 and ArduPilot honour this)."""
         p = self.params
         rates = {
+            mavlink.MAVLINK_MSG_ID_HEARTBEAT: p.heartbeat_request_hz,
             mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: p.local_position_hz,
             mavlink.MAVLINK_MSG_ID_ATTITUDE: p.attitude_hz,
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: p.extended_sys_state_hz,

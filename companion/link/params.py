@@ -70,6 +70,11 @@ class LinkParams:
     attitude_max_age_s: float = bounded(
         0.5, lo=0.01, hi=5.0, doc="ATTITUDE older than this is not paired with a position"
     )
+    heartbeat_request_hz: float = bounded(
+        10.0, lo=0.0, hi=50.0,
+        doc="requested autopilot HEARTBEAT rate: a mode change (pilot takeover) is seen within "
+            "one period (0 = do not ask, autopilot default 1 Hz)",
+    )
     local_position_hz: float = bounded(
         30.0, lo=0.0, hi=200.0, doc="requested LOCAL_POSITION_NED rate (0 = do not ask)"
     )

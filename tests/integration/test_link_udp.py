@@ -134,7 +134,28 @@ def test_message_intervals_requested_on_contact(link, peer):
     assert mavlink.MAVLINK_MSG_ID_ATTITUDE in intervals
     assert mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE in intervals
     assert mavlink.MAVLINK_MSG_ID_SYS_STATUS in intervals
+    # the mode arrives in HEARTBEAT: 10 Hz so a pilot takeover is seen within 0.1 s
+    assert intervals[mavlink.MAVLINK_MSG_ID_HEARTBEAT] == pytest.approx(1e6 / 10)
     assert all(c.target_system == 1 and c.target_component == 1 for c in cmds)
+
+
+def test_heartbeat_request_rate_from_params_and_zero_means_do_not_ask(port):
+    intervals = {}
+    for rate_hz in (25.0, 0.0):
+        lk = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}", heartbeat_request_hz=rate_hz))
+        pr = Peer(port)
+        lk.open()
+        try:
+            contact(lk, pr)
+            pump(lk, 0.2, pr)
+            intervals[rate_hz] = {int(c.param1): c.param2 for c in pr.got("COMMAND_LONG")
+                                  if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
+        finally:
+            lk.close()
+            pr.close()
+    assert intervals[25.0][mavlink.MAVLINK_MSG_ID_HEARTBEAT] == pytest.approx(1e6 / 25)
+    assert mavlink.MAVLINK_MSG_ID_HEARTBEAT not in intervals[0.0]
+    assert mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED in intervals[0.0]
 
 
 def test_odometry_from_local_position_and_attitude(link, peer):
@@ -243,6 +264,10 @@ def test_link_lost_then_back_re_requests_streams(link, peer):
     assert len(back) == 1 and back[0].connected
     pump(link, 0.2, peer)
     assert len(peer.got("COMMAND_LONG")) >= 2 * n_requests
+    heartbeat_requests = [c for c in peer.got("COMMAND_LONG")
+                          if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+                          and int(c.param1) == mavlink.MAVLINK_MSG_ID_HEARTBEAT]
+    assert len(heartbeat_requests) == 2   # asked again after the link came back
 
 
 def test_command_ack_and_sending(link, peer):
