@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from companion.autopilot import Autopilot
-from companion.config.mission import RateParams
+from companion.config.mission import ControlParams, RateParams
 from companion.flightlog import FlightLog
 from companion.link import events as ev
 from companion.perception import (
@@ -100,24 +100,12 @@ class Planner(Protocol):
 
 @dataclass(frozen=True)
 class DaemonParams:
-    """Loop rates (the mission's ``rates:`` section) and the loop's own details (s, Hz)."""
+    """The mission's ``rates:`` and ``control:`` sections, and whether the planner gets a
+    thread of its own (False: inline, for deterministic tests)."""
 
     rates: RateParams = field(default_factory=RateParams)
-    face_travel: bool = False  # yaw rate so the nose points along the velocity
-    yaw_gain_1_s: float = 1.5
-    yaw_rate_max_rad_s: float = 1.0
-    guard_window_s: float = 0.3  # raw hits this recent count for the clearance guard
-    scan_assembly_window_s: float = 0.1  # fine-mode messages this close form one revolution
-    scan_log_interval_s: float = 0.5
-    odometry_log_interval_s: float = 0.1
+    control: ControlParams = field(default_factory=ControlParams)
     planner_thread: bool = True
-
-    def __post_init__(self) -> None:
-        for name in ("yaw_gain_1_s", "yaw_rate_max_rad_s", "guard_window_s",
-                     "scan_assembly_window_s", "scan_log_interval_s", "odometry_log_interval_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
 @dataclass
@@ -177,7 +165,7 @@ class Daemon:
         self.goal_ned_m: np.ndarray | None = None if goal_relative else self._goal_input
         self.home_ned_m: np.ndarray | None = None
         self._perception_lock = threading.Lock()
-        self._assembler = ScanAssembler(params.scan_assembly_window_s)
+        self._assembler = ScanAssembler(params.control.scan_assembly_window_s)
         self._executor = (
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="planner")
             if params.planner_thread else None
@@ -356,7 +344,7 @@ class Daemon:
     # ---------------------------------------------------------------- one tick
     def _raw_hits(self, now_s: float) -> np.ndarray | None:
         """(H, 2) raw scan hits (north, east) of the scans of the last guard_window_s."""
-        window = self.params.guard_window_s
+        window = self.params.control.guard_window_s
         while len(self._recent_hits) > 1 and now_s - self._recent_hits[0][0] > window:
             self._recent_hits.popleft()
         if not self._recent_hits or now_s - self._recent_hits[-1][0] > window:
@@ -412,7 +400,7 @@ class Daemon:
         self._early_events.clear()
         sp = self.supervisor.params
         # a little beyond the autopilot's minimum, so the first OFFBOARD request is accepted
-        prestream_s = self.autopilot.needs_prestream_s * 1.3
+        prestream_s = self.autopilot.needs_prestream_s * self.params.control.prestream_factor
         self.supervisor.params = replace(sp, prestream_s=prestream_s)
         log.warning("autopilot adapter kind=%s prestream_s=%.1f", kind, prestream_s)
 
@@ -469,7 +457,7 @@ class Daemon:
             self._request(req)
         if d.setpoint is Setpoint.NONE or d.vel_ned_m_s is None or self.autopilot is None:
             return
-        yaw_rate = self._yaw_rate(d.vel_ned_m_s) if self.params.face_travel else None
+        yaw_rate = self._yaw_rate(d.vel_ned_m_s) if self.params.control.face_travel else None
         self.autopilot.send_velocity(d.vel_ned_m_s, yaw_rate)
         self.setpoints_sent += 1
         self.last_setpoint_s = now_s
@@ -478,12 +466,13 @@ class Daemon:
                                  vel_ned_m_s=np.round(d.vel_ned_m_s, 4), state=d.state.value)
 
     def _yaw_rate(self, vel_ned_m_s: np.ndarray) -> float:
+        c = self.params.control
         odom = self.state.odometry
-        if odom is None or float(np.hypot(vel_ned_m_s[0], vel_ned_m_s[1])) < 0.2:
+        if odom is None or float(np.hypot(vel_ned_m_s[0], vel_ned_m_s[1])) < c.yaw_min_speed_m_s:
             return 0.0
         err = _wrap(math.atan2(vel_ned_m_s[1], vel_ned_m_s[0]) - odom.yaw_rad)
-        lim = self.params.yaw_rate_max_rad_s
-        return float(np.clip(self.params.yaw_gain_1_s * err, -lim, lim))
+        lim = c.yaw_rate_max_rad_s
+        return float(np.clip(c.yaw_gain_1_s * err, -lim, lim))
 
     def _status_line(self, d: Decision, obs: Observation, now_s: float) -> None:
         hz = self.params.rates.status_hz
@@ -534,12 +523,15 @@ class Daemon:
                     self.handle_event(event)
         return reason
 
-    def shutdown(self, reason: str, release_wait_s: float = 3.0) -> None:
+    def shutdown(self, reason: str, release_wait_s: float | None = None) -> None:
         """Leave safely: zero velocity and release offboard, unless the pilot has control.
 
         Keeps streaming zero velocity (PX4 needs the stream until the mode changes) and
-        pumping the link for up to release_wait_s so the mode command is acknowledged.
+        pumping the link for up to release_wait_s (default control.release_wait_s) so the
+        mode command is acknowledged.
         """
+        if release_wait_s is None:
+            release_wait_s = self.params.control.release_wait_s
         if self._flight_end_s is None:
             self._flight_end_s = self.clock()
         self.notifier.stopping()

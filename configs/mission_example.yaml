@@ -60,13 +60,36 @@ planner:
     vehicle_radius_m: 0.4         # half the prop-tip to prop-tip span
     safety_margin_m: 0.4
 
+perception:
+  memory_s: 4.0                   # forget a trunk this long after it was last seen
+  max_points: 20000               # cap on remembered points (newest kept)
+  grid_resolution_m: 0.1          # distance-field cell; also the memory voxel
+  grid_half_size_m: 15.0          # field covers +- this around the vehicle (> LiDAR range)
+  shadow_depth_m: 0.6             # behind each hit this deep counts as solid (0 = off)
+  see_through_margin_m: 0.3       # a beam must pass this far beyond a point to forget it
+
 rates:
   planner_hz: 10.0
   setpoint_hz: 20.0               # PX4 needs > 2 Hz, ArduPilot at least 1 Hz
   status_hz: 1.0
   planner_step_max_s: 0.3
 
+control:
+  # true: send a yaw rate (type_mask 0x05C7) that turns the nose into the direction of travel,
+  # rate = gain * heading error, at most yaw_rate_max_rad_s, none below yaw_min_speed_m_s.
+  # false: yaw ignored (PX4 keeps its heading; ArduPilot Copter turns into the travel itself).
+  face_travel: false
+  yaw_gain_1_s: 1.5
+  yaw_rate_max_rad_s: 1.0
+  yaw_min_speed_m_s: 0.2
+  guard_window_s: 0.3             # raw hits this recent feed the minimum-clearance guard
+  scan_assembly_window_s: 0.1     # fine-mode OBSTACLE_DISTANCE parts this close = one revolution
+  prestream_factor: 1.3           # stream setpoints 1.3 x the autopilot's minimum before OFFBOARD
+  release_wait_s: 3.0             # on exit, wait up to this long for the hold mode to be confirmed
+
 logging:
   dir: /var/log/scp-companion
   format: jsonl                   # jsonl | csv
   level: INFO
+  scan_interval_s: 0.5            # at most one scan record per 0.5 s (0 = all)
+  odometry_interval_s: 0.1

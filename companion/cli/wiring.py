@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from companion.autopilot import AutopilotParams, make_autopilot
-from companion.config.mission import GoalConfig, load_mission
+from companion.config.mission import GoalConfig, LoggingParams, load_mission
 from companion.daemon import Daemon, DaemonParams
 from companion.errors import ConfigError
 from companion.flightlog import FlightLog
@@ -57,22 +57,23 @@ def build_daemon(
     daemon_params: DaemonParams,
     goal_ned_m: np.ndarray | None,
     goal_relative: bool = False,
-    log_dir: str | Path | None = None,
+    logging_params: LoggingParams | None = None,
     seed: int = 0,
     resolved_config: dict | None = None,
     on_status=None,
 ) -> Run:
-    """All parts wired; nothing is opened yet (``Run.open``)."""
+    """All parts wired; nothing is opened yet (``Run.open``). No flight log without
+    logging_params."""
     link = MavlinkLink(link_params)
     notifier = SystemdNotifier()
     flightlog = None
     start_s = time.monotonic()
-    if log_dir is not None:
+    if logging_params is not None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         flightlog = FlightLog(
-            Path(log_dir) / f"flight-{stamp}.jsonl", start_s,
-            throttle_s={"scan": daemon_params.scan_log_interval_s,
-                        "odometry": daemon_params.odometry_log_interval_s},
+            Path(logging_params.dir) / f"flight-{stamp}.jsonl", start_s,
+            throttle_s={"scan": logging_params.scan_interval_s,
+                        "odometry": logging_params.odometry_interval_s},
         )
         flightlog.write("start", start_s, monotonic_s=start_s, goal_ned_m=goal_ned_m,
                         goal_relative=goal_relative,
@@ -121,12 +122,12 @@ def build_run(
         mission.connection,
         mission.autopilot,
         mission.planner,
-        PerceptionParams(),
+        mission.perception,
         mission.supervisor,
-        DaemonParams(rates=mission.rates),
+        DaemonParams(rates=mission.rates, control=mission.control),
         np.array([g.north_m, g.east_m, -g.alt_m]),
         goal_relative=g.relative,
-        log_dir=mission.logging.dir,
+        logging_params=mission.logging,
         resolved_config=mission.to_dict(),
         on_status=on_status,
     )

@@ -7,8 +7,10 @@
     supervisor:  SupervisorParams  arming/takeoff policy, arrival, stale-data timeouts, with
       limits:    LimitParams       speed/altitude clamps, geofence, clearance guard
     planner:     PlannerConfig     kind and parameters (companion.planner)
+    perception:  PerceptionParams  point memory, shadow depth, distance-field grid
     rates:       RateParams        planner, setpoint and status-line rates
-    logging:     LoggingParams     flight log directory and format, log level
+    control:     ControlParams     the loop's own tuning: heading, clearance-guard window, exit
+    logging:     LoggingParams     flight log directory, format and throttling, log level
 
 Every section is optional (defaults apply) except that a flight needs a goal, from the file
 or from ``--goal``. Errors are one ConfigError: "FILE: key.path: what is allowed".
@@ -30,10 +32,12 @@ from companion.config.fields import bounded, check_fields, documented
 from companion.config.loader import build
 from companion.errors import ConfigError
 from companion.link.params import LinkParams
+from companion.perception import PerceptionParams
 from companion.planner import PlannerConfig
 from companion.supervisor.machine import SupervisorParams
 
-SECTIONS = ("connection", "autopilot", "goal", "supervisor", "planner", "rates", "logging")
+SECTIONS = ("connection", "autopilot", "goal", "supervisor", "planner", "perception", "rates",
+            "control", "logging")
 
 
 @dataclass(frozen=True)
@@ -92,12 +96,55 @@ class RateParams:
 
 
 @dataclass(frozen=True)
+class ControlParams:
+    """The control loop's own tuning: heading control, the raw-scan guard, leaving."""
+
+    face_travel: bool = documented(
+        False, "send a yaw rate (type_mask 0x05C7) so the nose points along the velocity"
+    )
+    yaw_gain_1_s: float = bounded(
+        1.5, lo=0.0, hi=10.0, lo_open=True, doc="face_travel: yaw rate per radian of heading error"
+    )
+    yaw_rate_max_rad_s: float = bounded(
+        1.0, lo=0.0, hi=3.0, lo_open=True, doc="face_travel: largest yaw rate sent"
+    )
+    yaw_min_speed_m_s: float = bounded(
+        0.2, lo=0.0, hi=5.0, doc="face_travel: below this horizontal speed the yaw rate is 0"
+    )
+    guard_window_s: float = bounded(
+        0.3, lo=0.0, hi=2.0, lo_open=True,
+        doc="raw scan hits this recent feed the minimum-clearance guard",
+    )
+    scan_assembly_window_s: float = bounded(
+        0.1, lo=0.0, hi=1.0,
+        doc="fine-mode OBSTACLE_DISTANCE messages within this of a revolution's first join it",
+    )
+    prestream_factor: float = bounded(
+        1.3, lo=1.0, hi=5.0,
+        doc="setpoints stream this times the autopilot's minimum before the mode request",
+    )
+    release_wait_s: float = bounded(
+        3.0, lo=0.0, hi=30.0,
+        doc="on exit, stream zero velocity up to this long until the hold mode is confirmed",
+    )
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+@dataclass(frozen=True)
 class LoggingParams:
     """Flight log and log level."""
 
     dir: str = documented("logs", "directory of the flight logs")
     format: Literal["jsonl", "csv"] = documented("jsonl", "flight log format")
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = documented("INFO", "log level")
+    scan_interval_s: float = bounded(
+        0.5, lo=0.0, hi=60.0, doc="at most one scan record per this long (0 = every scan)"
+    )
+    odometry_interval_s: float = bounded(
+        0.1, lo=0.0, hi=60.0, doc="at most one odometry record per this long (0 = every one)"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -114,7 +161,9 @@ class MissionConfig:
     goal: GoalConfig | None = None
     supervisor: SupervisorParams = dataclasses.field(default_factory=SupervisorParams)
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
+    perception: PerceptionParams = dataclasses.field(default_factory=PerceptionParams)
     rates: RateParams = dataclasses.field(default_factory=RateParams)
+    control: ControlParams = dataclasses.field(default_factory=ControlParams)
     logging: LoggingParams = dataclasses.field(default_factory=LoggingParams)
     source: str = ""
 
@@ -193,7 +242,9 @@ def mission_from_dict(data: Any, file: str = "<mission>") -> MissionConfig:
         goal=_goal(data.get("goal"), file),
         supervisor=build(SupervisorParams, data.get("supervisor"), file, "supervisor"),
         planner=planner,
+        perception=build(PerceptionParams, data.get("perception"), file, "perception"),
         rates=build(RateParams, data.get("rates"), file, "rates"),
+        control=build(ControlParams, data.get("control"), file, "control"),
         logging=build(LoggingParams, data.get("logging"), file, "logging"),
         source=file,
     )

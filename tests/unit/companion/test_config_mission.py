@@ -75,6 +75,14 @@ def test_relative_goal_resolves_from_start(tmp_path):
         ("planner: {kind: astar}\n", "planner.kind", "mppi"),
         ("planner: {mppi: {num_sample: 5}}\n", "planner.mppi.num_sample", "unknown key"),
         ("- just\n- a list\n", "", "top level must be a mapping"),
+        ("perception: {memory_seconds: 3}\n", "perception.memory_seconds", "unknown key"),
+        ("perception: {memory_s: 0}\n", "perception.memory_s", "must be finite and > 0"),
+        ("perception: {max_points: 2.5}\n", "perception.max_points", "must be int"),
+        ("control: {guard_window_s: 0}\n", "control.guard_window_s", "must be in (0, 2]"),
+        ("control: {yaw_rate_max_rad_s: 9}\n", "control.yaw_rate_max_rad_s",
+         "must be in (0, 3]"),
+        ("control: {face_travel: 1}\n", "control.face_travel", "must be true or false"),
+        ("logging: {scan_interval_s: -1}\n", "logging.scan_interval_s", "must be in [0, 60]"),
     ],
 )
 def test_one_clear_error_naming_file_and_key(tmp_path, text, key, fragment):
@@ -86,6 +94,34 @@ def test_one_clear_error_naming_file_and_key(tmp_path, text, key, fragment):
     assert key in message, message
     assert fragment in message, message
     assert "\n" not in message
+
+
+def test_perception_and_control_sections_reach_the_daemon(tmp_path):
+    from companion.cli.wiring import build_run
+
+    path = write(tmp_path, f"""
+goal: [10, 0, -2]
+perception: {{memory_s: 2.5, shadow_depth_m: 0.0, grid_half_size_m: 12.0}}
+control: {{face_travel: true, guard_window_s: 0.5, scan_assembly_window_s: 0.05,
+          release_wait_s: 1.0}}
+logging: {{dir: {str(tmp_path / "logs")!r}, scan_interval_s: 0.0}}
+""")
+    mission = load_mission(path)
+    assert mission.perception.memory_s == 2.5 and mission.perception.max_points == 20000
+    assert mission.control.face_travel and mission.control.yaw_gain_1_s == 1.5
+    assert mission.to_dict()["control"]["guard_window_s"] == 0.5
+    run = build_run(str(path))
+    try:
+        daemon = run.daemon
+        assert daemon.perception.params == mission.perception
+        assert daemon.params.control == mission.control
+        assert daemon.params.rates == mission.rates
+        assert run.flightlog is not None and run.flightlog.path.parent == tmp_path / "logs"
+        assert run.flightlog.write("scan", 1.0) and run.flightlog.write("scan", 1.01)
+        assert run.flightlog.write("odometry", 1.0) and not run.flightlog.write("odometry", 1.01)
+    finally:
+        run.flightlog.close()
+        run.link.close()
 
 
 def test_broken_yaml_names_line(tmp_path):

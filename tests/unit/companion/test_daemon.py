@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from companion.autopilot import make_autopilot
+from companion.config.mission import ControlParams
 from companion.daemon import Daemon, DaemonParams, classify_mode, exit_code, sample_plan
 from companion.flightlog import FlightLog, read_flight_log
 from companion.link import events as ev
@@ -45,7 +46,8 @@ def status(t, offboard=True, hold=False):
 class Rig:
     """Daemon + fake link + kinematic vehicle, advanced in fixed ticks."""
 
-    def __init__(self, params: SupervisorParams | None = None, planner=None, tmp_path=None):
+    def __init__(self, params: SupervisorParams | None = None, planner=None, tmp_path=None,
+                 control: ControlParams | None = None):
         self.clock = Clock()
         self.link = FakeLink("px4", clock=self.clock)
         self.pos = np.array([0.0, 0.0, -1.5])
@@ -59,7 +61,7 @@ class Rig:
             self.link, lambda kind: make_autopilot(self.link, kind, clock=self.clock),
             planner or make_planner(cfg, np.random.default_rng(3)),
             Perception(), Supervisor(params or SupervisorParams()), GOAL,
-            DaemonParams(planner_thread=False),
+            DaemonParams(control=control or ControlParams(), planner_thread=False),
             flightlog=None if self.log_path is None else FlightLog(self.log_path, 100.0),
             clock=self.clock,
         )
@@ -114,6 +116,20 @@ def test_every_setpoint_respects_the_speed_clamp():
     rig.run_until(lambda d: d.done, max_s=25.0)
     speeds = [math.hypot(*m.fields["vel_ned_m_s"][:2]) for m in rig.link.velocities()]
     assert max(speeds) <= rig.daemon.supervisor.params.limits.speed_max_m_s + 1e-9
+
+
+def test_face_travel_sends_a_bounded_yaw_rate():
+    rig = Rig(control=ControlParams(face_travel=True, yaw_rate_max_rad_s=0.4))
+    rig.run_until(lambda d: d.state is State.FLYING and d.setpoint is Setpoint.PLAN)
+    for _ in range(20):
+        rig.step()
+    flying = [m.fields for m in rig.link.velocities()[-20:]]
+    assert all(f["type_mask"] == 0x05C7 for f in flying)
+    assert all(abs(f["yaw_rate_rad_s"]) <= 0.4 for f in flying)
+    assert any(f["yaw_rate_rad_s"] != 0.0 for f in flying)
+    plain = Rig()
+    plain.run_until(lambda d: d.state is State.FLYING and d.setpoint is Setpoint.PLAN)
+    assert plain.link.velocities()[-1].fields["type_mask"] == 0x0DC7
 
 
 def test_pilot_takeover_stops_setpoints_within_one_tick():
