@@ -36,14 +36,16 @@ def _non_negative(name: str, value: float) -> None:
 class PerceptionParams:
     """Memory, shadow and distance-field grid settings.
 
-    memory_s: how long a point is kept after it was last seen. max_points: cap on remembered
+    memory_s: how long a point is kept after it was last seen (30 s: a trunk that left the
+    field of view still blocks a pocket the vehicle backed out of; seen-through points are
+    forgotten at once, so a long memory costs little). max_points: cap on remembered
     points (newest kept). grid_resolution_m: field grid step, also the memory voxel and the
     shadow point spacing. grid_half_size_m: the field covers center +- this (sensor range plus
     the planner's reach). shadow_depth_m: depth behind each hit treated as solid (0 = off).
     see_through_margin_m: a newer beam must end this far beyond a remembered point to forget it.
     """
 
-    memory_s: float = 4.0
+    memory_s: float = 30.0
     max_points: int = 20000
     grid_resolution_m: float = 0.1
     grid_half_size_m: float = 15.0
