@@ -4,7 +4,9 @@ The loop is the daemon's, without sockets: every control period the simulated Li
 encoded as OBSTACLE_DISTANCE exactly as ``scp-sim`` sends it, decoded by the daemon's
 perception (``scan_from_obstacle_distance`` -> ``Perception``), and the planner plans on the
 sensed distance field only, never on the true cylinders. Between planner steps the vehicle is
-stepped at the sim rate with the plan sampled at the time elapsed since it was made. Wall time
+stepped at the sim rate with the plan sampled at the time elapsed since it was made, through
+the daemon's hard speed and altitude clamp (``supervisor.limits.clamp_velocity``; the
+supervisor's clearance guard is left out, so the table measures the planner). Wall time
 is measured per planner step (ms/step, deadline misses) but never feeds back into the flight,
 so the outcome depends only on the world, the method and the seed.
 """
@@ -14,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -28,6 +30,7 @@ from companion.perception import (
     scan_to_points_ne,
 )
 from companion.planner import PlannerConfig, PlannerState, make_planner
+from companion.supervisor.limits import LimitParams, clamp_velocity
 from sim_bridge.obstacle_distance import encode_obstacle_distance
 from sim_bridge.sim import SimParams, Simulation
 from sim_bridge.world import World
@@ -82,14 +85,22 @@ class EpisodeParams:
 
 @dataclass(frozen=True)
 class Method:
-    """One row of the table: a label and the planner configuration (nested dict)."""
+    """One row of the table: a label, the planner configuration (nested dict) and optional
+    PerceptionParams overrides (empty: the perception defaults, as the daemon uses them)."""
 
     name: str
     label: str
     planner: dict[str, Any]
+    perception: dict[str, Any] = field(default_factory=dict)
 
     def config(self) -> PlannerConfig:
         return PlannerConfig.from_dict(self.planner)
+
+    def perception_params(self) -> PerceptionParams:
+        unknown = set(self.perception) - {f.name for f in fields(PerceptionParams)}
+        if unknown:
+            raise ValueError(f"perception: unknown key perception.{sorted(unknown)[0]}")
+        return PerceptionParams(**self.perception)
 
 
 @dataclass(frozen=True)
@@ -152,18 +163,17 @@ def episode_seeds(seed: int, trial: int) -> tuple[int, np.random.Generator]:
 
 
 def run_episode(world: World, method: Method, trial: int, seed: int,
-                params: EpisodeParams | None = None,
-                perception_params: PerceptionParams | None = None,
-                keep_snapshot: bool = False) -> EpisodeResult:
+                params: EpisodeParams | None = None, keep_snapshot: bool = False) -> EpisodeResult:
     """Fly one closed-loop episode and measure it (see the module docstring)."""
     params = params or EpisodeParams()
     sim_seed, planner_rng = episode_seeds(seed, trial)
     planner = make_planner(method.config(), planner_rng)
-    perception = Perception(perception_params or PerceptionParams())
+    perception = Perception(method.perception_params())
     sim = Simulation(world, SimParams(), np.random.default_rng(sim_seed))
     goal_ned_m = np.asarray(world.goal_ned_m, dtype=float)
     cylinders = np.asarray(world.cylinders, dtype=float).reshape(-1, 3)
     vehicle_radius_m = sim.params.vehicle.radius_m
+    limits = LimitParams()
     period_s = params.control_period_s
     sim_dt_s = 1.0 / params.sim_rate_hz
 
@@ -219,10 +229,10 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
                 snapshot = _snapshot(*last_step, params)
 
         controls = np.asarray(plan.controls_ned_m_s, dtype=float)  # (T, 3)
-        vel_cmd_ned_m_s.append(controls[0].copy())
+        vel_cmd_ned_m_s.append(clamp_velocity(controls[0], pos_ned_m, limits))
         for sub in range(params.substeps):
             idx = min(int((sub * sim_dt_s + 1e-9) / plan.dt_s), controls.shape[0] - 1)
-            sim.step(sim_dt_s, controls[idx])
+            sim.step(sim_dt_s, clamp_velocity(controls[idx], sim.vehicle.pos_ned_m, limits))
             pos = np.array(sim.vehicle.pos_ned_m, dtype=float)
             track_ned_m.append(pos)
             t_s = sim.time_s - t0_s

@@ -93,8 +93,9 @@ def main(args: argparse.Namespace) -> int:
     write_csv(out / "results.csv", results)
     settings = {
         "command": " ".join(["scp-bench", *sys.argv[1:]]),
-        "worlds": [w.name for w in worlds], "methods": {m.name: m.planner for m in
-                                                         methods.values()},
+        "worlds": [w.name for w in worlds],
+        "methods": {m.name: {"planner": m.planner, "perception": m.perception}
+                    for m in methods.values()},
         "trials": args.trials, "jobs": args.jobs, "seed": args.seed, "wall_time_s": wall_s,
         "episode": params.__dict__,
     }
@@ -113,7 +114,8 @@ def main(args: argparse.Namespace) -> int:
 
 
 def load_methods(path: Path) -> dict[str, Method]:
-    """Methods from YAML ``{name: {label, planner}}``; ValueError naming the file and key."""
+    """Methods from YAML ``{name: {label, planner, [perception]}}``; ValueError naming the file
+    and key."""
     try:
         data = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
@@ -122,12 +124,16 @@ def load_methods(path: Path) -> dict[str, Method]:
         raise ValueError(f"{path}: expected a mapping of method names")
     methods = {}
     for name, spec in data.items():
-        if not isinstance(spec, dict) or set(spec) != {"label", "planner"}:
-            raise ValueError(f"{path}: {name}: expected exactly the keys label and planner")
-        method = Method(name=str(name), label=str(spec["label"]), planner=spec["planner"])
+        if (not isinstance(spec, dict) or not {"label", "planner"} <= set(spec)
+                or not set(spec) <= {"label", "planner", "perception"}):
+            raise ValueError(f"{path}: {name}: expected the keys label, planner and optionally "
+                             "perception")
+        method = Method(name=str(name), label=str(spec["label"]), planner=spec["planner"],
+                        perception=spec.get("perception") or {})
         try:
             method.config()
-        except ValueError as exc:
+            method.perception_params()
+        except (ValueError, TypeError) as exc:
             raise ValueError(f"{path}: {name}: {exc}") from None
         methods[method.name] = method
     return methods
@@ -308,7 +314,7 @@ def format_table(summary: Sequence[dict[str, Any]], methods: dict[str, Method],
         lines.append("")
     lines.append("SR: success rate; FT, AS, jerk: means over successful flights; fail c/s/t: "
                  "collisions / stuck / timeouts; clearance: mean (and worst) per-flight minimum "
-                 "distance from the vehicle centre to a cylinder surface; ms/step, Hz, misses: "
+                 "gap between the vehicle body and a cylinder (0 = contact); ms/step, Hz, misses: "
                  "planner wall time per step (median), its rate, and steps slower than the "
                  "control period (these depend on the machine's load; everything else is "
                  "determined by the seed).")
