@@ -17,6 +17,7 @@ import logging
 import math
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -144,11 +145,14 @@ def _fault_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         parser.error(str(exc))
 
 
-def _install_stop(stop) -> None:
-    def handler(signum, frame):
+def install_stop(stop: Callable[[], None]) -> None:
+    """SIGINT and SIGTERM end the run loop cleanly (so the record is written), even when the
+    parent started us with SIGINT ignored (a background job of a non-interactive shell)."""
+    def handler(signum: int, frame: object) -> None:
         log.warning("signal %d: stopping", signum)
         stop()
     signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
 
 
 def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -192,14 +196,12 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                     BridgeParams(speed=args.speed, lidar_rate_hz=args.lidar_rate,
                                  lidar_sectors=args.lidar_sectors, lidar_fine=args.lidar_fine),
                     Faults(faults_p, np.random.default_rng(args.seed + 1)))
-    _install_stop(bridge.stop)
+    install_stop(bridge.stop)
     log.info("scp-sim world=%s autopilot=%s connect=%s gcs=%s boot_time_s=%.1f faults=%s",
              world.name, args.autopilot, args.connect, args.gcs, ap_params.boot_time_s,
              faults_p if faults_p.any else "none")
     try:
         bridge.run(args.duration)
-    except KeyboardInterrupt:
-        log.warning("interrupted: stopping")
     finally:
         bridge.close()
         if args.record:

@@ -20,7 +20,6 @@ import argparse
 import contextlib
 import logging
 import math
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -169,13 +168,13 @@ def run_proxy(args: argparse.Namespace) -> int:
     params = ProxyParams(lidar_rate_hz=args.lidar_rate, lidar_sectors=args.lidar_sectors,
                          lidar_fine=args.lidar_fine)
     proxy = Proxy(world, ap, comp, params, LidarParams(), np.random.default_rng(args.seed))
-    signal.signal(signal.SIGTERM, lambda signum, frame: proxy.stop())
+    from sim_bridge.cli import install_stop
+
+    install_stop(proxy.stop)
     log.info("proxy world=%s autopilot=%s companion=%s", world.name, args.autopilot_url,
              args.companion_url)
     try:
         proxy.run(args.duration)
-    except KeyboardInterrupt:
-        log.warning("interrupted: stopping")
     finally:
         for link in (ap, comp):
             with contextlib.suppress(OSError):

@@ -182,6 +182,9 @@ def test_commands_for_other_systems_are_ignored_and_unknown_ones_unsupported():
     assert _cmd(ap, 400, 1, target=7) == []
     assert ap.counters.foreign_target == 1
     assert _ack(_cmd(ap, 31337)).result == mavlink.MAV_RESULT_UNSUPPORTED
+    rep = _cmd(ap, 520, 1)
+    assert [r.msg.get_type() for r in rep] == ["COMMAND_ACK", "AUTOPILOT_VERSION"]
+    assert rep[1].msg.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     rep = _cmd(ap, 512, 148)
     assert _ack(rep).result == 0
     assert [r.msg.get_type() for r in rep][1] == "AUTOPILOT_VERSION"
@@ -201,3 +204,33 @@ def test_px4_land_disarms_and_extended_sys_state():
     _run(ap, 6.0)
     assert not ap.armed
     assert ap.build(245, ap.sim.time_s).landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_command_int_and_request_data_stream():
+    ap = _make("ardupilot")
+    _run(ap, 0.6)
+    m = GCS.command_int_encode(1, 1, 0, 176, 0, 0, 1, 4, 0, 0, 0, 0, 0.0)
+    assert _ack(ap.handle(_msg(m), ap.sim.time_s)).result == 0 and ap.mode == ardupilot.GUIDED
+    ap.handle(_msg(GCS.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 10,
+                                                  1)), ap.sim.time_s)
+    assert ap.intervals_s[32] == pytest.approx(0.1) and ap.intervals_s[33] == pytest.approx(0.1)
+    ap.handle(_msg(GCS.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0)),
+              ap.sim.time_s)
+    assert 32 not in ap.intervals_s and 0 in ap.intervals_s
+
+
+def test_px4_ignores_request_data_stream_and_honours_message_interval():
+    ap = _make("px4")
+    before = dict(ap.intervals_s)
+    ap.handle(_msg(GCS.request_data_stream_encode(1, 1, 0, 0, 0)), ap.sim.time_s)
+    assert ap.intervals_s == before
+    assert _ack(_cmd(ap, 511, 331, -1)).result == 0 and 331 not in ap.intervals_s
+    assert _ack(_cmd(ap, 511, 331, 0)).result == 0 and ap.intervals_s[331] == pytest.approx(1 / 30)
+    assert _ack(_cmd(ap, 511, 24, 100000)).result == mavlink.MAV_RESULT_DENIED  # not simulated
+
+
+def test_global_position_is_home_plus_local_offset():
+    ap = _make("px4")
+    lat, lon, alt_mm, rel_mm = ap.global_position(np.array([111.32, 0.0, -2.0]))
+    assert lat - round(47.397742e7) == pytest.approx(10000, abs=5)  # 111.32 m north = 0.001 deg
+    assert lon == round(8.545594e7) and rel_mm == 2000 and alt_mm == 490000
