@@ -76,6 +76,7 @@ class AutopilotParams:
     stick_timeout_s: float = 1.0
     stick_takeover: float = 0.3
     pilot_speed_m_s: float = 3.0
+    manual_takeoff_alt_m: float = 1.0
     pilot_climb_m_s: float = 1.0
     pilot_yaw_rate_rad_s: float = 1.0
     pos_gain_1_s: float = 1.0
@@ -172,6 +173,7 @@ class Autopilot:
         self.intervals_s: dict[int, float] = dict(self.default_intervals_s)
         self.home_ned_m = np.array([*sim.vehicle.pos_ned_m[:2], 0.0])
         self.booted = False
+        self.crash_reported = False
         self.pending: list[Reply] = []
 
     # ----- personality hooks -------------------------------------------------------------
@@ -228,6 +230,10 @@ class Autopilot:
             self.booted = True
             self.statustext(mavlink.MAV_SEVERITY_INFO, self.boot_text())
         v = self.sim.vehicle
+        if v.state is VehicleState.CRASHED and not self.crash_reported:
+            self.crash_reported = True
+            self.statustext(mavlink.MAV_SEVERITY_EMERGENCY, "Crash detected: collision")
+            self.set_armed(False, "crash")
         if v.state is VehicleState.LANDED and self.armed:
             if self.landed_since_s is None:
                 self.landed_since_s = now_s
@@ -289,6 +295,10 @@ class Autopilot:
         if now_s - s.time_s > self.params.stick_timeout_s:
             return None, 0.0
         p = self.params
+        if self.sim.vehicle.on_ground:
+            if s.up > p.stick_takeover:  # throttle up on the ground: manual take-off
+                self.sim.takeoff(p.manual_takeoff_alt_m)
+            return None, 0.0
         yaw = self.sim.vehicle.yaw_rad
         fwd, right = s.forward * p.pilot_speed_m_s, s.right * p.pilot_speed_m_s
         vel = np.array([

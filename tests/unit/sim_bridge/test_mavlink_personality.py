@@ -234,3 +234,37 @@ def test_global_position_is_home_plus_local_offset():
     lat, lon, alt_mm, rel_mm = ap.global_position(np.array([111.32, 0.0, -2.0]))
     assert lat - round(47.397742e7) == pytest.approx(10000, abs=5)  # 111.32 m north = 0.001 deg
     assert lon == round(8.545594e7) and rel_mm == 2000 and alt_mm == 490000
+
+
+def test_pilot_throttle_up_takes_off_and_sticks_fly_in_alt_hold():
+    ap = _make("ardupilot")
+    _run(ap, 0.6)
+    assert _ack(_cmd(ap, 176, 1, ardupilot.ALT_HOLD)).result == 0
+    assert _ack(_cmd(ap, 400, 1)).result == 0
+
+    def stick(x, z):
+        ap.handle(_msg(GCS.manual_control_encode(1, x, 0, z, 0, 0)), ap.sim.time_s)
+
+    _run(ap, 3.0, every=lambda i: i % 10 == 0 and stick(0, 1000))
+    assert ap.sim.vehicle.alt_m > 0.9
+    _run(ap, 1.5, every=lambda i: i % 10 == 0 and stick(1000, 500))
+    assert ap.sim.vehicle.vel_ned_m_s[0] > 2.0  # full forward stick, facing north
+
+
+def test_collision_crashes_and_disarms_with_statustext():
+    world = World("one", np.array([[3.0, 0.0, 0.5]]), np.array([0.0, 0.0, 1.5]),
+                  np.array([6.0, 0.0, 1.5]))
+    sim = Simulation(world, SimParams(start_in_air=False), np.random.default_rng(0))
+    ap = px4.Px4(px4.px4_params(boot_time_s=0.1), sim)
+    _airborne(ap)
+    ap.take_pending()
+    _run(ap, 1.2, every=lambda i: i % 5 == 0 and _vel_sp(ap, 2.0, 0.0, 0.0))
+    assert _ack(_cmd(ap, 176, 129, 6)).result == 0
+    texts = []
+    for _ in range(400):
+        _vel_sp(ap, 2.0, 0.0, 0.0)
+        ap.update(ap.sim.time_s)
+        ap.sim.step(DT, *ap.control(ap.sim.time_s))
+        texts += [r.msg.text for r in ap.take_pending() if r.msg.get_type() == "STATUSTEXT"]
+    assert ap.sim.crashed and not ap.armed
+    assert "Crash detected: collision" in texts
