@@ -25,7 +25,7 @@ import numpy as np
 
 from companion.autopilot import Autopilot
 from companion.config.mission import ControlParams, RateParams
-from companion.flightlog import FlightLog
+from companion.flightlog import CsvFlightLog, FlightLog
 from companion.link import events as ev
 from companion.perception import (
     ObstacleScan,
@@ -141,7 +141,7 @@ class Daemon:
         supervisor: Supervisor,
         goal_ned_m: np.ndarray | None,
         params: DaemonParams,
-        flightlog: FlightLog | None = None,
+        flightlog: FlightLog | CsvFlightLog | None = None,
         notifier: SystemdNotifier | None = None,
         clock: Callable[[], float] = time.monotonic,
         on_status: Callable[[str], None] | None = None,
@@ -261,10 +261,12 @@ class Daemon:
             return
         points = scan_to_points_ne(scan, pose.pos_ned_m, pose.yaw_rad)  # (P, 2) raw hits
         self._recent_hits.append((scan.time_s, points))
+        clearance_m = min_clearance_raw(scan)
         if self._flying_since_s is not None and self._flight_end_s is None:
-            self._min_clearance_m = min(self._min_clearance_m, min_clearance_raw(scan))
+            self._min_clearance_m = min(self._min_clearance_m, clearance_m)
         if self.flightlog is not None:
-            self.flightlog.write("scan", scan.time_s, points_ne_m=np.round(points, 3))
+            self.flightlog.write("scan", scan.time_s, points_ne_m=np.round(points, 3),
+                                 min_clearance_m=clearance_m)
 
     # ---------------------------------------------------------------- planner
     def _planner_input(self, now_s: float) -> tuple[PlannerState, float] | None:

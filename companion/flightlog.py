@@ -1,13 +1,19 @@
-"""Flight log: one JSON object per line, written as the flight goes.
+"""Flight logs, written as the flight goes: JSON lines (everything) or a flat CSV.
 
-Every record has ``t`` (seconds since the log was opened, monotonic) and ``kind``:
-``start`` (resolved config), ``state`` (supervisor transitions), ``setpoint``, ``odometry``,
-``scan`` (hit points in local NED, throttled), ``plan`` (planner stats), ``rejected``
-(malformed input counters), ``summary`` (the end-of-flight summary). Arrays become lists.
+JSON lines (``FlightLog``): every record has ``t`` (seconds since the log was opened,
+monotonic) and ``kind``: ``start`` (resolved config), ``goal``, ``state`` (supervisor
+transitions), ``setpoint``, ``odometry``, ``scan`` (hit points in local NED and the nearest
+raw hit, throttled), ``plan`` (planner stats), ``summary`` (the end-of-flight summary).
+Arrays become lists.
+
+CSV (``CsvFlightLog``): the same ``write`` calls, folded into one row per odometry record
+(throttled) with the newest values of everything else: ``CSV_COLUMNS``. Scan points, plans
+and the config do not fit a flat row; use JSON lines when you need them.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from collections.abc import Iterator
@@ -78,6 +84,118 @@ class FlightLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+CSV_COLUMNS = (
+    "t", "state", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_rad",
+    "sp_vn_m_s", "sp_ve_m_s", "sp_vd_m_s", "planner_ms", "min_clearance_m",
+    "goal_north_m", "goal_east_m", "goal_down_m",
+)
+
+
+class CsvFlightLog:
+    """Flat CSV flight log with FlightLog's ``write`` interface.
+
+    A row is written for each ``odometry`` record, at most one per ``row_interval_s``, with
+    the pose and velocity, the supervisor state, the last setpoint sent and the last planner
+    step time since the previous row (empty when there was none: e.g. after a pilot
+    takeover), the nearest raw scan hit since the previous row, and the goal.
+    """
+
+    def __init__(self, path: str | Path, start_s: float, row_interval_s: float = 0.0) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh: IO[str] | None = self.path.open("w", encoding="utf-8", newline="")
+        self._csv = csv.writer(self._fh)
+        self._csv.writerow(CSV_COLUMNS)
+        self._start_s = start_s
+        self._row_interval_s = row_interval_s
+        self._last_row_s: float | None = None
+        self._state = ""
+        self._goal: list[float] = []
+        self._setpoint: list[float] = []
+        self._planner_ms: float | None = None
+        self._clearance_m = math.inf
+        self.dropped: dict[str, int] = {}
+
+    def write(self, kind: str, now_s: float, **fields: Any) -> bool:
+        """Fold one record into the next row; True when a row was written."""
+        if self._fh is None:
+            return False
+        if kind == "state":
+            self._state = str(fields.get("to_state", ""))
+        elif kind == "goal" and fields.get("goal_ned_m") is not None:
+            self._goal = [float(v) for v in fields["goal_ned_m"]]
+        elif kind == "setpoint":
+            self._setpoint = [float(v) for v in fields["vel_ned_m_s"]]
+            self._state = str(fields.get("state", self._state))
+        elif kind == "plan":
+            self._planner_ms = 1e3 * float(fields["step_s"])
+        elif kind == "scan" and fields.get("min_clearance_m") is not None:
+            self._clearance_m = min(self._clearance_m, float(fields["min_clearance_m"]))
+        elif kind == "odometry":
+            return self._row(now_s, fields)
+        return False
+
+    def _row(self, now_s: float, odom: dict[str, Any]) -> bool:
+        if self._last_row_s is not None and now_s - self._last_row_s < self._row_interval_s:
+            self.dropped["odometry"] = self.dropped.get("odometry", 0) + 1
+            return False
+        self._last_row_s = now_s
+        pos = [float(v) for v in odom["pos_ned_m"]]
+        vel = [float(v) for v in odom.get("vel_ned_m_s", (math.nan,) * 3)]
+        sp = self._setpoint or [math.nan] * 3
+        goal = self._goal or [math.nan] * 3
+        values = [round(now_s - self._start_s, 4), self._state, *pos, *vel,
+                  float(odom.get("yaw_rad", math.nan)), *sp,
+                  math.nan if self._planner_ms is None else self._planner_ms,
+                  self._clearance_m, *goal]
+        self._csv.writerow(["" if isinstance(v, float) and not math.isfinite(v)
+                            else (f"{v:.6g}" if isinstance(v, float) else v) for v in values])
+        self._setpoint = []
+        self._planner_ms = None
+        self._clearance_m = math.inf
+        return True
+
+    def flush(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> CsvFlightLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_flight_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of a CSV flight log: floats (nan for an empty cell) except ``state``.
+
+    Raises ValueError naming the file and line for a missing column or a non-number.
+    """
+    with Path(path).open(encoding="utf-8", newline="") as fh:
+        reader = csv.DictReader(fh)
+        missing = [c for c in CSV_COLUMNS if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ValueError(f"{path}: not a flight CSV (missing columns {', '.join(missing)})")
+        raw = list(reader)
+    rows = []
+    for i, row in enumerate(raw):
+        try:
+            if None in row or any(row[k] is None for k in CSV_COLUMNS):
+                raise ValueError("wrong number of cells")
+            rows.append({k: (v if k == "state" else float(v) if v else math.nan)
+                         for k in CSV_COLUMNS for v in [row[k]]})
+        except ValueError as exc:
+            if i == len(raw) - 1:  # a truncated last line (crash mid-write)
+                break
+            raise ValueError(f"{path}: row {i + 1}: {exc}") from None
+    return rows
 
 
 def read_flight_log(path: str | Path) -> Iterator[dict[str, Any]]:

@@ -1,5 +1,7 @@
 """Draw a flight log: the flown path, the scan points seen, and (optionally) the world.
 
+Reads either log format: ``.csv`` (flat rows: path and goal, no scan points) or JSON lines.
+
 matplotlib is imported only when a plot is drawn, so the daemon never needs it. The world is
 read from the simulator's world YAML (``cylinders: [[north_m, east_m, radius_m], ...]``)
 without importing ``sim_bridge``: companion and the simulator meet only over MAVLink.
@@ -12,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from companion.flightlog import read_flight_log
+from companion.flightlog import read_flight_csv, read_flight_log
 
 
 def load_cylinders(path: str | Path) -> np.ndarray:
@@ -34,8 +36,24 @@ def load_cylinders(path: str | Path) -> np.ndarray:
     return cyl
 
 
+def _csv_tracks(path: str | Path) -> dict[str, np.ndarray]:
+    rows = read_flight_csv(path)
+    path_ne = [[r["north_m"], r["east_m"]] for r in rows
+               if np.isfinite(r["north_m"]) and np.isfinite(r["east_m"])]
+    goals = [[r["goal_north_m"], r["goal_east_m"]] for r in rows
+             if np.isfinite(r["goal_north_m"]) and np.isfinite(r["goal_east_m"])]
+    return {
+        "path_ne": np.array(path_ne, dtype=float).reshape(-1, 2),
+        "scan_ne": np.empty((0, 2)),
+        "goal_ne": np.array(goals[-1] if goals else [], dtype=float),
+    }
+
+
 def log_tracks(path: str | Path) -> dict[str, np.ndarray]:
-    """path_ne (P, 2) from odometry, scan_ne (S, 2) from scan records, goal_ne (2,) or empty."""
+    """path_ne (P, 2) from odometry, scan_ne (S, 2) from scan records, goal_ne (2,) or empty;
+    from a JSON-lines log, or a CSV log (``.csv``: no scan points)."""
+    if Path(path).suffix.lower() == ".csv":
+        return _csv_tracks(path)
     path_ne: list[list[float]] = []
     scan_ne: list[list[float]] = []
     goal: list[float] = []

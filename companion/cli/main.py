@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", required=True, help="mission YAML")
     run.add_argument("--connect", help="MAVLink URL, overrides connection.url")
     run.add_argument("--goal", type=str, help="NORTH,EAST,ALT (m), overrides the mission goal")
-    run.add_argument("--log-dir", help="directory for the flight log (JSON lines)")
+    run.add_argument("--log-dir", help="directory for the flight log (logging.format)")
     run.add_argument("--summary-json", help="also write the one-line summary to this file")
     run.add_argument("--timeout-s", type=float, help="give up after this many seconds")
 
@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("file")
 
     plot = sub.add_parser("plot", help="draw a flight log as PNG")
-    plot.add_argument("log", help="flight log (.jsonl)")
+    plot.add_argument("log", help="flight log (.jsonl or .csv)")
     plot.add_argument("--out", required=True, help="output PNG")
     plot.add_argument("--world", help="world YAML to draw the cylinders from")
     return parser

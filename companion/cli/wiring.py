@@ -14,7 +14,7 @@ from companion.autopilot import AutopilotParams, make_autopilot
 from companion.config.mission import GoalConfig, LoggingParams, load_mission
 from companion.daemon import Daemon, DaemonParams
 from companion.errors import ConfigError
-from companion.flightlog import FlightLog
+from companion.flightlog import CsvFlightLog, FlightLog
 from companion.link.mavlink_link import MavlinkLink
 from companion.link.params import LinkParams
 from companion.perception import Perception, PerceptionParams
@@ -30,7 +30,7 @@ class Run:
 
     daemon: Daemon
     link: MavlinkLink
-    flightlog: FlightLog | None
+    flightlog: FlightLog | CsvFlightLog | None
     notifier: SystemdNotifier
 
     def open(self) -> None:
@@ -70,11 +70,16 @@ def build_daemon(
     start_s = time.monotonic()
     if logging_params is not None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        flightlog = FlightLog(
-            Path(logging_params.dir) / f"flight-{stamp}.jsonl", start_s,
-            throttle_s={"scan": logging_params.scan_interval_s,
-                        "odometry": logging_params.odometry_interval_s},
-        )
+        base = Path(logging_params.dir) / f"flight-{stamp}"
+        if logging_params.format == "csv":
+            flightlog = CsvFlightLog(base.with_suffix(".csv"), start_s,
+                                     row_interval_s=logging_params.odometry_interval_s)
+        else:
+            flightlog = FlightLog(
+                base.with_suffix(".jsonl"), start_s,
+                throttle_s={"scan": logging_params.scan_interval_s,
+                            "odometry": logging_params.odometry_interval_s},
+            )
         flightlog.write("start", start_s, monotonic_s=start_s, goal_ned_m=goal_ned_m,
                         goal_relative=goal_relative,
                         config=resolved_config or {})
@@ -110,9 +115,6 @@ def build_run(
     )
     if mission.goal is None:
         raise ConfigError(f"{config_path}: no goal: add a goal section or pass --goal N,E,ALT")
-    if mission.logging.format != "jsonl":
-        raise ConfigError(f"{config_path}: logging.format: the flight log is written as jsonl; "
-                          f"{mission.logging.format!r} is not supported by the daemon")
     logging.getLogger("companion").setLevel(mission.logging.level)
     g = mission.goal
     log.info("mission source=%s url=%s goal=%s,%s,%s relative=%s planner=%s", mission.source,

@@ -137,7 +137,9 @@ class LoggingParams:
     """Flight log and log level."""
 
     dir: str = documented("logs", "directory of the flight logs")
-    format: Literal["jsonl", "csv"] = documented("jsonl", "flight log format")
+    format: Literal["jsonl", "csv"] = documented(
+        "jsonl", "jsonl: every record; csv: one flat row per odometry record (no scan points)"
+    )
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = documented("INFO", "log level")
     scan_interval_s: float = bounded(
         0.5, lo=0.0, hi=60.0, doc="at most one scan record per this long (0 = every scan)"

@@ -207,6 +207,24 @@ def test_px4_flies_forest_a_with_a_fine_mode_lidar(tmp_path):
 
 
 @pytest.mark.slow
+def test_csv_flight_log_and_plot(tmp_path):
+    cfg = tmp_path / "mission.yaml"
+    cfg.write_text((REPO / "configs" / "sim.yaml").read_text().replace(
+        "format: jsonl", "format: csv"))
+    f = Flight(tmp_path, "px4", config=cfg)
+    check_clean_arrival(f, f.wait())
+    (log,) = (tmp_path / "logs").glob("flight-*.csv")
+    lines = log.read_text().splitlines()
+    assert lines[0].startswith("t,state,north_m,east_m,down_m,") and len(lines) > 100
+    assert any(",FLYING," in line for line in lines)
+    png = tmp_path / "path.png"
+    out = subprocess.run([str(BIN / "scp-companion"), "plot", str(log), "--out", str(png)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.slow
 def test_ardupilot_flies_forest_a_to_the_goal(tmp_path):
     f = Flight(tmp_path, "ardupilot")
     check_clean_arrival(f, f.wait())

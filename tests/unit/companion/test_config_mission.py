@@ -166,3 +166,19 @@ def test_parameter_table_lists_every_key_with_range():
     assert "| supervisor.limits.alt_max_m |" in table
     assert "| planner.kind |" in table
     assert table.count("\n") > 40
+
+
+@pytest.mark.parametrize("fmt, suffix", [("csv", ".csv"), ("jsonl", ".jsonl")])
+def test_logging_format_picks_the_flight_log_writer(tmp_path, fmt, suffix):
+    from companion.cli.wiring import build_run
+
+    path = write(tmp_path, f"goal: [10, 0, -2]\nlogging: {{dir: {str(tmp_path)!r}, "
+                           f"format: {fmt}}}\n")
+    run = build_run(str(path))
+    try:
+        assert run.flightlog.path.suffix == suffix
+    finally:
+        run.flightlog.close()
+        run.link.close()
+    if fmt == "csv":
+        assert run.flightlog.path.read_text().startswith("t,state,north_m,")

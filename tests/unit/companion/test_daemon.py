@@ -12,7 +12,7 @@ import pytest
 from companion.autopilot import make_autopilot
 from companion.config.mission import ControlParams
 from companion.daemon import Daemon, DaemonParams, classify_mode, exit_code, sample_plan
-from companion.flightlog import FlightLog, read_flight_log
+from companion.flightlog import CsvFlightLog, FlightLog, read_flight_csv, read_flight_log
 from companion.link import events as ev
 from companion.link.fake import FakeLink
 from companion.link.modes import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LOITER, px4_custom_mode
@@ -47,14 +47,16 @@ class Rig:
     """Daemon + fake link + kinematic vehicle, advanced in fixed ticks."""
 
     def __init__(self, params: SupervisorParams | None = None, planner=None, tmp_path=None,
-                 control: ControlParams | None = None):
+                 control: ControlParams | None = None, csv_log: bool = False):
         self.clock = Clock()
         self.link = FakeLink("px4", clock=self.clock)
         self.pos = np.array([0.0, 0.0, -1.5])
         self.vel = np.zeros(3)
         self.offboard = True
         self.scans_on = True
-        self.log_path = None if tmp_path is None else tmp_path / "flight.jsonl"
+        self.log_path = None if tmp_path is None else tmp_path / (
+            "flight.csv" if csv_log else "flight.jsonl")
+        log_class = CsvFlightLog if csv_log else FlightLog
         cfg = PlannerConfig(kind="scp").with_changes(
             mppi={"num_samples": 30}, dynamics={"horizon_steps": 60, "dt_s": 0.05})
         self.daemon = Daemon(
@@ -62,7 +64,7 @@ class Rig:
             planner or make_planner(cfg, np.random.default_rng(3)),
             Perception(), Supervisor(params or SupervisorParams()), GOAL,
             DaemonParams(control=control or ControlParams(), planner_thread=False),
-            flightlog=None if self.log_path is None else FlightLog(self.log_path, 100.0),
+            flightlog=None if self.log_path is None else log_class(self.log_path, 100.0),
             clock=self.clock,
         )
         self.link.inject(ev.LinkStatus(self.clock.t, True, "heartbeat"),
@@ -109,6 +111,21 @@ def test_flies_to_goal_around_obstacle(tmp_path):
     rig.daemon.flightlog.close()
     kinds = {r["kind"] for r in read_flight_log(rig.log_path)}
     assert {"state", "setpoint", "odometry", "scan", "plan"} <= kinds
+
+
+def test_csv_flight_log_of_a_whole_flight(tmp_path):
+    rig = Rig(tmp_path=tmp_path, csv_log=True)
+    rig.run_until(lambda d: d.done, max_s=25.0)
+    rig.daemon.flightlog.close()
+    rows = read_flight_csv(rig.log_path)
+    assert len(rows) > 50
+    flying = [r for r in rows if r["state"] == "FLYING"]
+    assert flying and all(np.isfinite(r["sp_vn_m_s"]) for r in flying[1:])
+    assert any(np.isfinite(r["planner_ms"]) for r in flying)
+    clearances = [r["min_clearance_m"] for r in rows if np.isfinite(r["min_clearance_m"])]
+    assert clearances and min(clearances) == pytest.approx(
+        rig.daemon.summary("reached")["min_clearance_m"], abs=1e-3)
+    assert rows[-1]["north_m"] > 7.0 and rows[-1]["goal_north_m"] == GOAL[0]
 
 
 def test_every_setpoint_respects_the_speed_clamp():
@@ -221,3 +238,4 @@ def test_helpers():
     assert classify_mode(status(0.0, offboard=False)) is Mode.OTHER
     assert exit_code("reached") == 0 and exit_code("pilot_takeover") == 4
     assert exit_code("something odd") == 1
+

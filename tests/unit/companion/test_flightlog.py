@@ -62,3 +62,71 @@ def test_bad_world_file(tmp_path):
         load_cylinders(w)
     with pytest.raises(ValueError, match="cannot read"):
         load_cylinders(tmp_path / "missing.yaml")
+
+
+def test_csv_log_rows_from_odometry_with_newest_values(tmp_path):
+    from companion.flightlog import CSV_COLUMNS, CsvFlightLog, read_flight_csv
+
+    p = tmp_path / "f.csv"
+    with CsvFlightLog(p, start_s=100.0, row_interval_s=0.1) as fl:
+        fl.write("start", 100.0, config={"a": 1})
+        fl.write("goal", 100.0, goal_ned_m=np.array([5.0, 1.0, -1.5]))
+        fl.write("state", 100.0, from_state="WAIT_DATA", to_state="FLYING", reason="x")
+        fl.write("plan", 100.0, step_s=0.0123, path_ned_m=np.zeros((3, 3)))
+        fl.write("scan", 100.0, points_ne_m=np.zeros((1, 2)), min_clearance_m=2.5)
+        fl.write("scan", 100.01, points_ne_m=np.zeros((1, 2)), min_clearance_m=1.5)
+        fl.write("setpoint", 100.02, vel_ned_m_s=np.array([1.0, 0.0, 0.0]), state="FLYING")
+        assert fl.write("odometry", 100.03, pos_ned_m=np.array([0.5, 0.1, -1.5]),
+                        vel_ned_m_s=np.array([0.9, 0.0, 0.0]), yaw_rad=0.1)
+        assert not fl.write("odometry", 100.05, pos_ned_m=np.array([0.6, 0.1, -1.5]))
+        fl.write("state", 100.1, from_state="FLYING", to_state="PILOT", reason="y")
+        assert fl.write("odometry", 100.2, pos_ned_m=np.array([0.7, 0.1, -1.5]),
+                        vel_ned_m_s=np.zeros(3), yaw_rad=0.1)
+        fl.write("summary", 101.0, reached=False)
+    header = p.read_text().splitlines()[0]
+    assert header == ",".join(CSV_COLUMNS)
+    rows = read_flight_csv(p)
+    assert len(rows) == 2
+    first, second = rows
+    assert first["state"] == "FLYING" and first["t"] == pytest.approx(0.03)
+    assert [first["north_m"], first["vn_m_s"], first["sp_vn_m_s"]] == [0.5, 0.9, 1.0]
+    assert first["planner_ms"] == pytest.approx(12.3) and first["min_clearance_m"] == 1.5
+    assert [first["goal_north_m"], first["goal_down_m"]] == [5.0, -1.5]
+    # nothing sent, planned or seen since the previous row: empty cells, not stale values
+    assert second["state"] == "PILOT" and second["north_m"] == 0.7
+    assert all(np.isnan(second[k]) for k in ("sp_vn_m_s", "planner_ms", "min_clearance_m"))
+
+
+def test_csv_truncated_last_row_skipped_bad_file_is_an_error(tmp_path):
+    from companion.flightlog import CsvFlightLog, read_flight_csv
+
+    p = tmp_path / "f.csv"
+    with CsvFlightLog(p, start_s=0.0) as fl:
+        for i in range(3):
+            fl.write("odometry", 0.1 * i, pos_ned_m=np.array([i, 0.0, -1.5]))
+    p.write_text(p.read_text() + "0.4,FLYING,3.")
+    assert len(read_flight_csv(p)) == 3
+    p.write_text(p.read_text() + "\n0.6" + ",1" * 16 + "\n")
+    with pytest.raises(ValueError, match="row 4: wrong number of cells"):
+        read_flight_csv(p)
+    p.write_text(p.read_text().replace("0.4,FLYING,3.\n", "0.4,FLYING,x" + ",1" * 14 + "\n"))
+    with pytest.raises(ValueError, match="row 4: could not convert"):
+        read_flight_csv(p)
+    (tmp_path / "g.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="not a flight CSV"):
+        read_flight_csv(tmp_path / "g.csv")
+
+
+def test_plot_reads_a_csv_log(tmp_path):
+    from companion.flightlog import CsvFlightLog
+
+    p = tmp_path / "f.csv"
+    with CsvFlightLog(p, start_s=0.0) as fl:
+        fl.write("goal", 0.0, goal_ned_m=[4.0, 1.0, -1.5])
+        for i in range(5):
+            fl.write("odometry", 0.1 * i, pos_ned_m=[0.5 * i, 0.0, -1.5])
+    tr = log_tracks(p)
+    assert tr["path_ne"].shape == (5, 2) and tr["scan_ne"].shape == (0, 2)
+    np.testing.assert_allclose(tr["goal_ne"], [4.0, 1.0])
+    out = plot_flight(p, tmp_path / "p.png")
+    assert out.read_bytes()[:4] == b"\x89PNG"
