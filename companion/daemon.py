@@ -595,13 +595,17 @@ class Daemon:
                                        if self._plan_step_s else None),
             "setpoints_sent": self.setpoints_sent,
             "rejected": self.rejected_counts(),
+            "before_autopilot": int(getattr(self.link, "counters", {}).get("before_autopilot", 0)),
         }
 
     def rejected_counts(self) -> dict[str, int]:
-        """Malformed or untrusted input, by reason (link counters + perception + ours)."""
+        """Malformed or untrusted input, by reason (link counters + perception + ours).
+
+        Messages that arrived before the autopilot was identified are not counted here: they
+        are ordinary traffic, reported as the summary's ``before_autopilot``."""
         out: dict[str, int] = {}
         for key, n in dict(getattr(self.link, "counters", {})).items():
-            if key.startswith(("rejected", "bad_data", "before_autopilot")) and n:
+            if key.startswith(("rejected", "bad_data")) and n:
                 out[key] = int(n)
         for key, n in self.perception.rejected_counts.items():
             out[f"scan_{key}"] = n

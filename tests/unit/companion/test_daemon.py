@@ -239,3 +239,11 @@ def test_helpers():
     assert exit_code("reached") == 0 and exit_code("pilot_takeover") == 4
     assert exit_code("something odd") == 1
 
+
+def test_summary_reports_early_messages_apart_from_rejected_input():
+    rig = Rig()
+    rig.link.counters.update({"messages": 400, "before_autopilot": 7, "rejected_stranger": 3,
+                              "bad_data": 2, "rejected_odometry": 1, "sent": 50})
+    s = rig.daemon.summary("reached")
+    assert s["rejected"] == {"rejected_stranger": 3, "bad_data": 2, "rejected_odometry": 1}
+    assert s["before_autopilot"] == 7
