@@ -21,7 +21,8 @@ from companion.planner.params import CostParams
 def goal_cost(pos: np.ndarray, goal_ned_m: np.ndarray, q: np.ndarray) -> np.ndarray:
     """sum_t dx' Q dx with Q = diag(q); pos (..., T+1, 3)."""
     dx = pos[..., 1:, :] - goal_ned_m
-    return _weighted_sum(dx * dx, q)
+    dx *= dx
+    return _weighted_sum(dx, q)
 
 
 def control_cost(ctrl: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -37,7 +38,12 @@ def _weighted_sum(sq: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 def speed_cost(ctrl: np.ndarray, speed_max_m_s: float, w_v: float) -> np.ndarray:
     """sum_t C(u): 1 + w_v (|u| - |u_max|) where |u| > |u_max|, else 0."""
-    return speed_cost_from_speed(np.linalg.norm(ctrl, axis=-1), speed_max_m_s, w_v)
+    return speed_cost_from_speed(np.sqrt(_axis_sum(ctrl * ctrl)), speed_max_m_s, w_v)
+
+
+def _axis_sum(sq: np.ndarray) -> np.ndarray:
+    """sq (..., 3) summed over north/east/down, as a matrix product (far faster than .sum)."""
+    return sq @ np.ones(3)
 
 
 def speed_cost_from_speed(speed_m_s: np.ndarray, speed_max_m_s: float, w_v: float) -> np.ndarray:

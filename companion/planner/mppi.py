@@ -17,6 +17,7 @@ import numpy as np
 from companion.errors import PlannerError
 from companion.planner.cost import TrajectoryCost
 from companion.planner.dynamics import PointMassDynamics
+from companion.planner.memory import keep_freed_memory
 from companion.planner.obstacles import ObstacleDistance
 from companion.planner.params import PlannerConfig
 from companion.planner.types import PlannerState, PlanResult, finite_vector
@@ -59,13 +60,15 @@ class MppiPlanner:
             raise PlannerError(f"rng must be a numpy Generator, got {type(rng).__name__}")
         self.config = config
         self._rng = rng
+        keep_freed_memory()  # reuse each step's large temporaries instead of page-faulting
         self._dynamics = PointMassDynamics(config.dynamics)
         self._cost = TrajectoryCost(config.cost)
         self._K = config.mppi.num_samples
         self._T = config.dynamics.horizon_steps
         self._dt = config.dynamics.dt_s
-        self._sigma = np.asarray(config.mppi.noise_sigma_m_s)
         self._mean = np.zeros((self._num_params(), 3))  # theta (P, 3)
+        # sigma repeated per parameter: (K, P, 3) * (P, 3) runs far faster than * (3,)
+        self._sigma = np.tile(config.mppi.noise_sigma_m_s, (self._num_params(), 1))  # (P, 3)
 
     # --- parameterisation: vanilla MPPI optimises the T controls directly -------------------
     def _num_params(self) -> int:
@@ -118,7 +121,8 @@ class MppiPlanner:
             goal_ned_m=goal,
             obstacles=distances,
         )
-        noise = self._rng.standard_normal((self._K, self._mean.shape[0], 3)) * self._sigma
+        noise = self._rng.standard_normal((self._K, *self._sigma.shape))
+        noise *= self._sigma
         samples = self._transport(ctx, self._evaluate(ctx, noise))
         w = softmax_weights(samples.cost, self.config.mppi.temperature)
         self._mean = self._mean + np.tensordot(w, samples.noise, axes=1)

@@ -77,11 +77,12 @@ class ScanDistanceField:
 
     Node (i, j) sits at ``origin + (i, j) * resolution``; its value is the exact distance to
     the sensed point nearest (by the Euclidean distance transform over point cells). Each
-    cell stores its bilinear coefficients (float32, (cells, 4)) so a lookup is one flat-index
-    gather (``np.take``, far faster than fancy indexing) and a few multiply-adds; the
-    gradient is that of the interpolant. A query outside the grid is clamped to the border
-    and the distance from the border is added (continuous, never smaller than the clamped
-    value, which is what "nothing sensed out there" means). With no points every value is
+    cell stores its bilinear coefficients (float32, (cells, 4); the grid is edge-padded by one
+    node so the last row and column have cells too) so a lookup is one flat-index gather
+    (``np.take``, far faster than fancy indexing) and a few multiply-adds; the gradient is
+    that of the interpolant. A query outside the grid is clamped to the border and the
+    distance from the border is added (continuous, never smaller than the clamped value,
+    which is what "nothing sensed out there" means). With no points every value is
     ``FAR_DISTANCE_M``.
     """
 
@@ -94,15 +95,16 @@ class ScanDistanceField:
         self.resolution_m = float(resolution_m)
         nx, ny = values.shape
         self._shape = (nx, ny)
-        d00 = values[:-1, :-1]
-        d10 = values[1:, :-1]
-        d01 = values[:-1, 1:]
-        d11 = values[1:, 1:]
-        coef = np.zeros((nx, ny, 4), dtype=np.float32)
-        coef[:-1, :-1, 0] = d00
-        coef[:-1, :-1, 1] = d10 - d00
-        coef[:-1, :-1, 2] = d01 - d00
-        coef[:-1, :-1, 3] = d11 - d10 - d01 + d00
+        padded = np.pad(values, ((0, 1), (0, 1)), mode="edge")  # (nx+1, ny+1)
+        d00 = padded[:-1, :-1]
+        d10 = padded[1:, :-1]
+        d01 = padded[:-1, 1:]
+        d11 = padded[1:, 1:]
+        coef = np.empty((nx, ny, 4), dtype=np.float32)
+        coef[..., 0] = d00
+        np.subtract(d10, d00, out=coef[..., 1])
+        np.subtract(d01, d00, out=coef[..., 2])
+        coef[..., 3] = d11 - d10 - d01 + d00
         self._coef = coef.reshape(nx * ny, 4)
         self._inv_res = 1.0 / self.resolution_m
 
@@ -111,13 +113,15 @@ class ScanDistanceField:
         cls,
         points_ne_m: np.ndarray,
         center_ne_m: np.ndarray,
-        half_width_m: float = 20.0,
+        half_width_m: float = 15.0,
         resolution_m: float = 0.1,
     ) -> ScanDistanceField:
-        """Grid of side 2 * half_width_m centred on the vehicle (cover sensor range + horizon).
+        """Grid of side 2 * half_width_m centred on the vehicle.
 
-        points_ne_m: (P, 2) north/east of sensed hits (P may be 0); points outside the grid are
-        dropped (they are farther than half_width_m from the centre).
+        The default 15 m covers the 12 m sensor range plus a margin; farther queries get the
+        border value plus their distance to the border. points_ne_m: (P, 2) north/east of
+        sensed hits (P may be 0); points outside the grid are dropped (they are farther than
+        half_width_m from the centre).
         """
         pts = np.asarray(points_ne_m, dtype=float)
         if pts.size == 0:
@@ -134,50 +138,79 @@ class ScanDistanceField:
             raise PlannerError(f"resolution_m must be in (0, half_width_m), got {resolution_m!r}")
         n = int(np.ceil(2 * half_width_m / resolution_m)) + 1
         origin = center - half_width_m
-        cell = np.rint((pts - origin) / resolution_m).astype(np.int64)
+        grid_pts = (pts - origin) / resolution_m  # (P, 2) in grid units
+        cell = np.rint(grid_pts).astype(np.int64)
         inside = np.all((cell >= 0) & (cell < n), axis=1)
-        pts, cell = pts[inside], cell[inside]
-        if len(pts) == 0:
+        grid_pts, cell = grid_pts[inside], cell[inside]
+        if len(grid_pts) == 0:
             return cls(np.full((n, n), FAR_DISTANCE_M), origin, resolution_m)
-        owner = np.full((n, n), -1, dtype=np.int64)
-        owner[cell[:, 0], cell[:, 1]] = np.arange(len(pts))
-        _, (ii, jj) = ndimage.distance_transform_edt(owner < 0, return_indices=True)
-        nearest = pts[owner[ii, jj]]  # (n, n, 2) the sensed point nearest each node
-        gi, gj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        dn = origin[0] + gi * resolution_m - nearest[..., 0]
-        de = origin[1] + gj * resolution_m - nearest[..., 1]
-        return cls(np.minimum(np.hypot(dn, de), FAR_DISTANCE_M), origin, resolution_m)
+        # per cell: the grid coordinates of a sensed point in it (the last one written wins)
+        flat_cell = cell[:, 0] * n + cell[:, 1]
+        point_n = np.zeros(n * n, dtype=np.float32)
+        point_e = np.zeros(n * n, dtype=np.float32)
+        point_n[flat_cell] = grid_pts[:, 0]
+        point_e[flat_cell] = grid_pts[:, 1]
+        empty = np.ones(n * n, dtype=bool)
+        empty[flat_cell] = False
+        # indices only: the transform's own distances (to cell centres) are not used
+        ii, jj = ndimage.distance_transform_edt(
+            empty.reshape(n, n), return_distances=False, return_indices=True
+        )
+        nearest = ii * n + jj  # (n, n) flat cell of the sensed point nearest each node
+        dn = np.arange(n, dtype=np.float32)[:, None] - np.take(point_n, nearest)
+        de = np.arange(n, dtype=np.float32)[None, :] - np.take(point_e, nearest)
+        dn *= dn
+        de *= de
+        dn += de
+        values = np.sqrt(dn, out=dn)
+        values *= resolution_m  # at most the grid diagonal, far below FAR_DISTANCE_M
+        return cls(values, origin, resolution_m)
 
     def _locate(self, pts: np.ndarray):
-        """Flat cell index, in-cell fractions and clamp offsets (grid units) of each point."""
+        """Bilinear coefficients (..., 4) of each point's cell, its in-cell fractions (fn, fe)
+        and how far (grid units, north and east) the clamp to the grid moved it (None when
+        every point is inside, the usual case, which skips the clamp)."""
         nx, ny = self._shape
-        gn = (pts[..., 0] - self.origin_ne_m[0]) * self._inv_res
-        ge = (pts[..., 1] - self.origin_ne_m[1]) * self._inv_res
-        cn = np.minimum(np.maximum(gn, 0.0), nx - 1)
-        ce = np.minimum(np.maximum(ge, 0.0), ny - 1)
-        i = np.minimum(cn.astype(np.int32), nx - 2)
-        j = np.minimum(ce.astype(np.int32), ny - 2)
-        coef = np.take(self._coef, i * ny + j, axis=0)  # (..., 4), one gather per point
-        return coef, cn - i, ce - j, gn - cn, ge - ce
+        gn = pts[..., 0] - self.origin_ne_m[0]
+        gn *= self._inv_res
+        ge = pts[..., 1] - self.origin_ne_m[1]
+        ge *= self._inv_res
+        offset = None
+        if not (gn.min() >= 0 and gn.max() <= nx - 1 and ge.min() >= 0 and ge.max() <= ny - 1):
+            cn = np.clip(gn, 0.0, nx - 1)
+            ce = np.clip(ge, 0.0, ny - 1)
+            offset = (gn - cn, ge - ce)
+            gn, ge = cn, ce
+        i = gn.astype(np.int32)
+        j = ge.astype(np.int32)
+        gn -= i
+        ge -= j
+        i *= ny
+        i += j
+        coef = np.take(self._coef, i, axis=0)  # (..., 4), one gather per point
+        return coef, gn, ge, offset
 
     def distance(self, pts_ned_m: np.ndarray) -> np.ndarray:
         pts = _check_points(pts_ned_m)
-        c, fn, fe, on, oe = self._locate(pts)
-        d = c[..., 0] + c[..., 1] * fn + (c[..., 2] + c[..., 3] * fn) * fe
-        outside = (on != 0) | (oe != 0)
-        if outside.any():
-            d = d + np.hypot(on, oe) * self.resolution_m
+        c, fn, fe, offset = self._locate(pts)
+        d = c[..., 3] * fn  # d = c0 + c1 fn + (c2 + c3 fn) fe, in place
+        d += c[..., 2]
+        d *= fe
+        d += c[..., 0]
+        d += c[..., 1] * fn
+        if offset is not None:
+            d += np.hypot(*offset) * self.resolution_m
         return d
 
     def distance_and_gradient(self, pts_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pts = _check_points(pts_ned_m)
-        c, fn, fe, on, oe = self._locate(pts)
+        c, fn, fe, offset = self._locate(pts)
         d = c[..., 0] + c[..., 1] * fn + (c[..., 2] + c[..., 3] * fn) * fe
         grad = np.zeros(pts.shape)
         grad[..., 0] = (c[..., 1] + c[..., 3] * fe) * self._inv_res
         grad[..., 1] = (c[..., 2] + c[..., 3] * fn) * self._inv_res
-        outside = (on != 0) | (oe != 0)
-        if outside.any():
+        if offset is not None:
+            on, oe = offset
             off = np.hypot(on, oe)
             d = d + off * self.resolution_m
             safe = np.maximum(off, 1e-12)
