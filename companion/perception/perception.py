@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.config.fields import bounded, check_fields
 from companion.perception.memory import PointMemory
 from companion.perception.points import scan_bearings_ned_rad, scan_to_points_ne
 from companion.perception.scan import ObstacleScan, ScanRejected
@@ -22,51 +23,39 @@ from companion.planner import ObstacleDistance, ScanDistanceField
 log = logging.getLogger(__name__)
 
 
-def _positive(name: str, value: float) -> None:
-    if isinstance(value, bool) or not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-
-
-def _non_negative(name: str, value: float) -> None:
-    if isinstance(value, bool) or not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-
-
 @dataclass(frozen=True)
 class PerceptionParams:
-    """Memory, shadow and distance-field grid settings.
+    """Memory, shadow and distance-field grid settings (ranges and meanings in the fields)."""
 
-    memory_s: how long a point is kept after it was last seen (30 s: a trunk that left the
-    field of view still blocks a pocket the vehicle backed out of; seen-through points are
-    forgotten at once, so a long memory costs little). max_points: cap on remembered
-    points (newest kept). grid_resolution_m: field grid step, also the memory voxel and the
-    shadow point spacing. grid_half_size_m: the field covers center +- this (sensor range plus
-    the planner's reach). shadow_depth_m: depth behind each hit treated as solid (0 = off).
-    see_through_margin_m: a newer beam must end this far beyond a remembered point to forget it.
-    """
-
-    memory_s: float = 30.0
-    max_points: int = 20000
-    grid_resolution_m: float = 0.1
-    grid_half_size_m: float = 15.0
-    shadow_depth_m: float = 0.6
-    see_through_margin_m: float = 0.3
+    memory_s: float = bounded(
+        4.0, lo=0.0, hi=600.0, lo_open=True, doc="how long a point is kept after it was last seen"
+    )
+    max_points: int = bounded(
+        20000, lo=1, hi=10_000_000, doc="cap on remembered points (newest kept)"
+    )
+    grid_resolution_m: float = bounded(
+        0.1, lo=0.0, hi=5.0, lo_open=True,
+        doc="distance-field grid step; also the memory voxel and the shadow point spacing",
+    )
+    grid_half_size_m: float = bounded(
+        15.0, lo=0.0, hi=500.0, lo_open=True,
+        doc="the field covers center +- this (sensor range plus the planner's reach)",
+    )
+    shadow_depth_m: float = bounded(
+        0.6, lo=0.0, hi=10.0, doc="depth behind each hit treated as solid (0 = off)"
+    )
+    see_through_margin_m: float = bounded(
+        0.3, lo=0.0, hi=10.0,
+        doc="a newer beam must end this far beyond a remembered point to forget it",
+    )
 
     def __post_init__(self) -> None:
-        _positive("memory_s", self.memory_s)
-        if isinstance(self.max_points, bool) or not isinstance(self.max_points, int):
-            raise ValueError(f"max_points must be an integer, got {self.max_points!r}")
-        if self.max_points < 1:
-            raise ValueError(f"max_points must be >= 1, got {self.max_points}")
-        _positive("grid_resolution_m", self.grid_resolution_m)
-        _positive("grid_half_size_m", self.grid_half_size_m)
+        check_fields(self)
         if self.grid_resolution_m >= self.grid_half_size_m:
             raise ValueError(
                 f"grid_resolution_m ({self.grid_resolution_m}) must be < grid_half_size_m "
                 f"({self.grid_half_size_m})"
             )
-        _non_negative("shadow_depth_m", self.shadow_depth_m)
-        _non_negative("see_through_margin_m", self.see_through_margin_m)
 
 
 def _finite_pose(pos_ned_m: object, yaw_rad: object) -> tuple[np.ndarray, float] | None:

@@ -7,38 +7,56 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.config.fields import bounded, check_fields
+
 
 @dataclass(frozen=True)
 class LimitParams:
     """Speed and altitude clamps, geofence and the raw-scan clearance guard (metres, m/s)."""
 
-    speed_max_m_s: float = 2.0
-    vertical_speed_max_m_s: float = 1.0
-    alt_min_m: float = 0.5
-    alt_max_m: float = 10.0
-    alt_gain_1_s: float = 1.0  # vertical speed per metre of altitude-limit violation
-    geofence_radius_m: float = 100.0
-    guard_clearance_m: float = 0.5  # raw scan hit closer than this: back away
-    guard_release_m: float = 0.2  # hysteresis before handing back to the planner
-    guard_speed_m_s: float = 0.4
-    approach_stop_m: float = 0.7  # approach speed toward any raw hit reaches 0 here
-    approach_decel_m_s2: float = 1.5  # braking the approach limit assumes
-    approach_reaction_s: float = 0.4  # velocity lag + loop latency the approach limit assumes
-    approach_horizon_m: float = 5.0  # hits farther than this do not limit the approach
+    speed_max_m_s: float = bounded(
+        2.0, lo=0.0, hi=20.0, lo_open=True, doc="hard clamp on horizontal setpoint speed"
+    )
+    vertical_speed_max_m_s: float = bounded(
+        1.0, lo=0.0, hi=10.0, lo_open=True, doc="hard clamp on vertical setpoint speed"
+    )
+    alt_min_m: float = bounded(0.5, lo=0.0, hi=500.0, doc="lowest altitude above home")
+    alt_max_m: float = bounded(
+        10.0, lo=0.0, hi=500.0, lo_open=True, doc="highest altitude above home"
+    )
+    alt_gain_1_s: float = bounded(
+        1.0, lo=0.0, hi=10.0, lo_open=True,
+        doc="vertical speed per metre outside the altitude band, back into it",
+    )
+    geofence_radius_m: float = bounded(
+        100.0, lo=0.0, hi=10000.0, lo_open=True,
+        doc="horizontal distance from where the mission started: beyond it, hold",
+    )
+    guard_clearance_m: float = bounded(
+        0.5, lo=0.0, hi=10.0, doc="raw scan hit closer than this: back away from it"
+    )
+    guard_release_m: float = bounded(
+        0.2, lo=0.0, hi=10.0, doc="hysteresis beyond guard_clearance_m before the planner flies"
+    )
+    guard_speed_m_s: float = bounded(
+        0.4, lo=0.0, hi=5.0, lo_open=True, doc="speed of backing away from a too-close hit"
+    )
+    approach_stop_m: float = bounded(
+        0.7, lo=0.0, hi=10.0, doc="approach speed toward any raw hit reaches 0 at this distance"
+    )
+    approach_decel_m_s2: float = bounded(
+        1.5, lo=0.0, hi=20.0, lo_open=True, doc="braking deceleration the approach limit assumes"
+    )
+    approach_reaction_s: float = bounded(
+        0.4, lo=0.0, hi=5.0,
+        doc="velocity lag + loop latency the approach limit assumes before braking starts",
+    )
+    approach_horizon_m: float = bounded(
+        5.0, lo=0.0, hi=50.0, lo_open=True, doc="hits farther than this do not limit the approach"
+    )
 
     def __post_init__(self) -> None:
-        for name in (
-            "speed_max_m_s", "vertical_speed_max_m_s", "alt_max_m", "alt_gain_1_s",
-            "geofence_radius_m", "guard_speed_m_s", "approach_decel_m_s2", "approach_horizon_m",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("alt_min_m", "guard_clearance_m", "guard_release_m", "approach_stop_m",
-                     "approach_reaction_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        check_fields(self)
         if self.alt_min_m >= self.alt_max_m:
             raise ValueError(
                 f"alt_min_m ({self.alt_min_m}) must be below alt_max_m ({self.alt_max_m})"

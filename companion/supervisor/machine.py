@@ -20,9 +20,11 @@ import enum
 import logging
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
+from companion.config.fields import bounded, check_fields, documented
 from companion.supervisor.limits import (
     LimitParams,
     backaway_velocity,
@@ -95,39 +97,57 @@ TERMINAL = frozenset({State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENC
 class SupervisorParams:
     """Thresholds and policies of the safety state machine (seconds, metres)."""
 
-    auto_arm_takeoff: bool = False
-    takeoff_alt_m: float = 2.0
-    odometry_timeout_s: float = 0.5
-    scan_timeout_s: float = 0.6
-    link_timeout_s: float = 3.0
-    hold_after_stale_s: float = 2.0
-    prestream_s: float = 1.0
-    request_retry_s: float = 1.0
-    armable_timeout_s: float = 90.0
-    arm_timeout_s: float = 15.0
-    takeoff_timeout_s: float = 30.0
-    engage_timeout_s: float = 10.0
-    arrive_radius_m: float = 0.5
-    on_arrival: str = "hold"
-    reengage_after_pilot: bool = False
-    reengage_after_link_loss: bool = False
+    auto_arm_takeoff: bool = documented(
+        False, "arm, take off and engage by ourselves (false: the pilot does, we engage after)"
+    )
+    takeoff_alt_m: float = bounded(
+        2.0, lo=0.0, hi=100.0, lo_open=True, doc="takeoff altitude above home"
+    )
+    odometry_timeout_s: float = bounded(
+        0.5, lo=0.0, hi=10.0, lo_open=True, doc="odometry older than this: brake at once"
+    )
+    scan_timeout_s: float = bounded(
+        0.6, lo=0.0, hi=10.0, lo_open=True, doc="newest scan older than this: brake at once"
+    )
+    hold_after_stale_s: float = bounded(
+        2.0, lo=0.0, hi=60.0, doc="data still stale this long after braking: ask for hold"
+    )
+    prestream_s: float = bounded(
+        1.0, lo=0.0, hi=10.0,
+        doc="setpoints streamed before the mode request (raised to the autopilot's need)",
+    )
+    request_retry_s: float = bounded(
+        1.0, lo=0.0, hi=30.0, lo_open=True,
+        doc="re-send an arm / takeoff / mode request still wanted after this",
+    )
+    armable_timeout_s: float = bounded(
+        90.0, lo=0.0, hi=3600.0, lo_open=True,
+        doc="auto_arm_takeoff: give up (not_armable) if not armable within this",
+    )
+    arm_timeout_s: float = bounded(
+        15.0, lo=0.0, hi=600.0, lo_open=True, doc="give up (arm_refused) if not armed within this"
+    )
+    takeoff_timeout_s: float = bounded(
+        30.0, lo=0.0, hi=600.0, lo_open=True, doc="give up if takeoff altitude not reached"
+    )
+    engage_timeout_s: float = bounded(
+        10.0, lo=0.0, hi=600.0, lo_open=True,
+        doc="give up (engage_refused) if OFFBOARD / GUIDED not entered within this",
+    )
+    arrive_radius_m: float = bounded(
+        0.5, lo=0.0, hi=100.0, lo_open=True, doc="goal reached within this distance"
+    )
+    on_arrival: Literal["hold", "land"] = documented("hold", "at the goal: hold or land")
+    reengage_after_pilot: bool = documented(
+        False, "take control back after the pilot left OFFBOARD / GUIDED (never by default)"
+    )
+    reengage_after_link_loss: bool = documented(
+        False, "engage again when the link returns after a link loss"
+    )
     limits: LimitParams = field(default_factory=LimitParams)
 
     def __post_init__(self) -> None:
-        for name in (
-            "takeoff_alt_m", "odometry_timeout_s", "scan_timeout_s", "link_timeout_s",
-            "request_retry_s", "armable_timeout_s", "arm_timeout_s",
-            "takeoff_timeout_s", "engage_timeout_s", "arrive_radius_m",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("hold_after_stale_s", "prestream_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if self.on_arrival not in ("hold", "land"):
-            raise ValueError(f"on_arrival must be 'hold' or 'land', got {self.on_arrival!r}")
+        check_fields(self)
 
 
 @dataclass(frozen=True)
