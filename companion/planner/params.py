@@ -96,7 +96,9 @@ class CostParams:
     ``max(d, min_distance_m)`` so it stays finite.
     """
 
-    goal_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)  # Q diagonal, 1/m^2
+    goal_weight: tuple[float, float, float] = (1.0, 1.0, 5.0)  # Q diagonal, 1/m^2; down x5
+    # holds the goal altitude (with 1.0 the vehicle drifted ~0.6 m up and hovered outside
+    # the 0.5 m goal sphere)
     control_weight: tuple[float, float, float] = (0.1, 0.1, 0.1)  # R diagonal, s^2/m^2
     obstacle_weight_m: float = 2.0  # w_d
     speed_max_m_s: float = 1.5  # |u_max|
