@@ -38,6 +38,11 @@ def documented(default: Any, doc: str) -> Any:
     return bounded(default, doc=doc)
 
 
+def _number_text(value: float) -> str:
+    """10000000 rather than 1e+07 for whole numbers; %g otherwise."""
+    return str(int(value)) if float(value).is_integer() else f"{value:g}"
+
+
 def range_text(meta: typing.Mapping[str, Any]) -> str:
     """"[0, 10]", "(0, inf)", ... or "" when the field has no range."""
     lo, hi = meta.get("lo"), meta.get("hi")
@@ -45,8 +50,8 @@ def range_text(meta: typing.Mapping[str, Any]) -> str:
         return ""
     left = "(" if meta.get("lo_open") or lo is None else "["
     right = ")" if meta.get("hi_open") or hi is None else "]"
-    lo_txt = "-inf" if lo is None else f"{lo:g}"
-    hi_txt = "inf" if hi is None else f"{hi:g}"
+    lo_txt = "-inf" if lo is None else _number_text(lo)
+    hi_txt = "inf" if hi is None else _number_text(hi)
     return f"{left}{lo_txt}, {hi_txt}{right}"
 
 
