@@ -49,7 +49,8 @@ def _axis_sum(sq: np.ndarray) -> np.ndarray:
 def speed_cost_from_speed(speed_m_s: np.ndarray, speed_max_m_s: float, w_v: float) -> np.ndarray:
     """sum_t C(u) given |u_t|: speed (..., T) -> (...)."""
     excess = speed_m_s - speed_max_m_s
-    return np.where(excess > 0, 1.0 + w_v * excess, 0.0).sum(axis=-1)
+    steps_over = np.count_nonzero(excess > 0, axis=-1)  # each adds the 1 of C(u)
+    return steps_over + w_v * np.maximum(excess, 0.0, out=excess).sum(axis=-1)
 
 
 def obstacle_cost(d: np.ndarray, w_d: float, min_distance_m: float) -> np.ndarray:

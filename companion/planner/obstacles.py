@@ -26,6 +26,19 @@ class ObstacleDistance(Protocol):
     def distance_and_gradient(self, pts_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
 
+def distance_ne(obstacles: ObstacleDistance, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
+    """Distance at north/east positions (two arrays that broadcast together), (...).
+
+    Cheaper than building (..., 3) points when one coordinate is shared (the numeric gradient
+    moves one axis at a time); uses the model's own ``distance_ne`` when it has one.
+    """
+    own = getattr(obstacles, "distance_ne", None)
+    if own is not None:
+        return own(north_m, east_m)
+    north, east = np.broadcast_arrays(north_m, east_m)
+    return obstacles.distance(np.stack([north, east, np.zeros_like(north)], axis=-1))
+
+
 def _check_points(pts_ned_m: np.ndarray) -> np.ndarray:
     pts = np.asarray(pts_ned_m)
     if pts.ndim < 1 or pts.shape[-1] != 3:
@@ -46,27 +59,35 @@ class CylinderDistance:
             raise PlannerError("cylinders must be finite with radius_m >= 0")
         self.cylinders = cyl
 
-    def _nearest(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        flat = pts.reshape(-1, 3)
-        dn = flat[:, None, 0] - self.cylinders[None, :, 0]  # (P, N)
-        de = flat[:, None, 1] - self.cylinders[None, :, 1]
+    def _nearest(
+        self, north_m: np.ndarray, east_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Surface distance and north/east offset from the nearest cylinder, flat (P,)."""
+        north, east = np.broadcast_arrays(north_m, east_m)
+        dn = north.reshape(-1, 1) - self.cylinders[None, :, 0]  # (P, N)
+        de = east.reshape(-1, 1) - self.cylinders[None, :, 1]
         centre = np.sqrt(dn * dn + de * de)
         surface = centre - self.cylinders[None, :, 2]
         nearest = np.argmin(surface, axis=1)
-        rows = np.arange(len(flat))
+        rows = np.arange(len(surface))
         return surface[rows, nearest], dn[rows, nearest], de[rows, nearest]
 
     def distance(self, pts_ned_m: np.ndarray) -> np.ndarray:
         pts = _check_points(pts_ned_m)
+        return self.distance_ne(pts[..., 0], pts[..., 1])
+
+    def distance_ne(self, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
+        """Distance at north/east positions given as two arrays that broadcast together."""
+        shape = np.broadcast_shapes(np.shape(north_m), np.shape(east_m))
         if len(self.cylinders) == 0:
-            return np.full(pts.shape[:-1], FAR_DISTANCE_M)
-        return self._nearest(pts)[0].reshape(pts.shape[:-1])
+            return np.full(shape, FAR_DISTANCE_M)
+        return self._nearest(north_m, east_m)[0].reshape(shape)
 
     def distance_and_gradient(self, pts_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pts = _check_points(pts_ned_m)
         if len(self.cylinders) == 0:
             return np.full(pts.shape[:-1], FAR_DISTANCE_M), np.zeros(pts.shape)
-        d, dn, de = self._nearest(pts)
+        d, dn, de = self._nearest(pts[..., 0], pts[..., 1])
         norm = np.maximum(np.hypot(dn, de), 1e-12)
         grad = np.stack([dn / norm, de / norm, np.zeros_like(dn)], axis=-1)
         return d.reshape(pts.shape[:-1]), grad.reshape(pts.shape)
@@ -166,54 +187,67 @@ class ScanDistanceField:
         values *= resolution_m  # at most the grid diagonal, far below FAR_DISTANCE_M
         return cls(values, origin, resolution_m)
 
-    def _locate(self, pts: np.ndarray):
+    def _locate(self, north_m: np.ndarray, east_m: np.ndarray):
         """Bilinear coefficients (..., 4) of each point's cell, its in-cell fractions (fn, fe)
-        and how far (grid units, north and east) the clamp to the grid moved it (None when
-        every point is inside, the usual case, which skips the clamp)."""
+        and how far (grid units) the clamp to the grid moved it north and east (each None when
+        that coordinate is inside everywhere, the usual case). north_m and east_m broadcast
+        together; the fractions keep their own shapes."""
         nx, ny = self._shape
-        gn = pts[..., 0] - self.origin_ne_m[0]
-        gn *= self._inv_res
-        ge = pts[..., 1] - self.origin_ne_m[1]
-        ge *= self._inv_res
-        offset = None
-        if not (gn.min() >= 0 and gn.max() <= nx - 1 and ge.min() >= 0 and ge.max() <= ny - 1):
-            cn = np.clip(gn, 0.0, nx - 1)
-            ce = np.clip(ge, 0.0, ny - 1)
-            offset = (gn - cn, ge - ce)
-            gn, ge = cn, ce
+        gn, on = _clamp((north_m - self.origin_ne_m[0]) * self._inv_res, nx - 1)
+        ge, oe = _clamp((east_m - self.origin_ne_m[1]) * self._inv_res, ny - 1)
         i = gn.astype(np.int32)
         j = ge.astype(np.int32)
         gn -= i
         ge -= j
         i *= ny
-        i += j
-        coef = np.take(self._coef, i, axis=0)  # (..., 4), one gather per point
-        return coef, gn, ge, offset
+        coef = np.take(self._coef, i + j, axis=0)  # (..., 4), one gather per point
+        return coef, gn, ge, on, oe
+
+    def _outside_m(self, on: np.ndarray | None, oe: np.ndarray | None) -> np.ndarray:
+        """Distance (m) of each point from the grid, given the clamp offsets of ``_locate``."""
+        if oe is None:
+            return np.abs(on) * self.resolution_m
+        if on is None:
+            return np.abs(oe) * self.resolution_m
+        return np.sqrt(on * on + oe * oe) * self.resolution_m  # bounded: no need for hypot
 
     def distance(self, pts_ned_m: np.ndarray) -> np.ndarray:
         pts = _check_points(pts_ned_m)
-        c, fn, fe, offset = self._locate(pts)
+        return self.distance_ne(pts[..., 0], pts[..., 1])
+
+    def distance_ne(self, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
+        """Distance at north/east positions given as two arrays that broadcast together."""
+        c, fn, fe, on, oe = self._locate(north_m, east_m)
         d = c[..., 3] * fn  # d = c0 + c1 fn + (c2 + c3 fn) fe, in place
         d += c[..., 2]
         d *= fe
         d += c[..., 0]
         d += c[..., 1] * fn
-        if offset is not None:
-            d += np.hypot(*offset) * self.resolution_m
+        if on is not None or oe is not None:
+            d += self._outside_m(on, oe)
         return d
 
     def distance_and_gradient(self, pts_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pts = _check_points(pts_ned_m)
-        c, fn, fe, offset = self._locate(pts)
+        c, fn, fe, on, oe = self._locate(pts[..., 0], pts[..., 1])
         d = c[..., 0] + c[..., 1] * fn + (c[..., 2] + c[..., 3] * fn) * fe
         grad = np.zeros(pts.shape)
         grad[..., 0] = (c[..., 1] + c[..., 3] * fe) * self._inv_res
         grad[..., 1] = (c[..., 2] + c[..., 3] * fn) * self._inv_res
-        if offset is not None:
-            on, oe = offset
-            off = np.hypot(on, oe)
-            d = d + off * self.resolution_m
-            safe = np.maximum(off, 1e-12)
-            grad[..., 0] = np.where(on != 0, on / safe, grad[..., 0])
-            grad[..., 1] = np.where(oe != 0, oe / safe, grad[..., 1])
+        if on is not None or oe is not None:
+            outside_m = self._outside_m(on, oe)
+            d = d + outside_m
+            safe = np.maximum(outside_m * self._inv_res, 1e-12)  # grid units
+            if on is not None:
+                grad[..., 0] = np.where(on != 0, on / safe, grad[..., 0])
+            if oe is not None:
+                grad[..., 1] = np.where(oe != 0, oe / safe, grad[..., 1])
         return d, grad
+
+
+def _clamp(g: np.ndarray, top: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """g clamped to [0, top] and how far the clamp moved it (None, and g itself, if inside)."""
+    if g.min() >= 0 and g.max() <= top:
+        return g, None
+    clamped = np.clip(g, 0.0, top)
+    return clamped, g - clamped

@@ -12,6 +12,7 @@ import numpy as np
 
 from companion.planner.cost import speed_cost_from_speed
 from companion.planner.mppi import MppiPlanner, Samples, StepContext
+from companion.planner.obstacles import distance_ne
 from companion.planner.params import PlannerConfig
 from companion.planner.spline import knot_times_s, spline_matrix
 from companion.planner.svgd import grad_log_likelihood, svgd_direction
@@ -68,7 +69,8 @@ class ScpSvgdPlanner(ScpPlanner):
         h B[:, m], so no rollout is redone. The goal and control terms are quadratic per axis:
         their change is 2h sum_t G e + h^2 sum_t G^2 (exact, no lookup). The speed term is
         re-evaluated on the moved speeds |u + h B e_j|; the distance terms need new lookups
-        only for north/east moves (the distance ignores down, so a down move changes nothing).
+        only for north/east moves (the distance ignores down, so a down move changes nothing),
+        and each moves one coordinate, so the other is shared (``distance_ne``, (K, M, T)).
         """
         h = self.config.svgd.fd_step_m_s
         p = self.config.cost
@@ -80,24 +82,22 @@ class ScpSvgdPlanner(ScpPlanner):
         quadratic = q * (2 * h * (G @ err) + h * h * (G * G).sum(axis=1)[:, None]) + 0.5 * r * (
             2 * h * (B @ ctrl) + h * h * (B * B).sum(axis=1)[:, None]
         )
+        umax, w_v = p.speed_max_m_s, p.speed_weight_s_m
         speed2 = np.einsum("ktj,ktj->kt", ctrl, ctrl)  # (K, T)
-        moved2 = (
-            speed2[:, None, None, :]
-            + 2 * h * B[None, :, None, :] * ctrl.transpose(0, 2, 1)[:, None, :, :]
-            + h * h * (B * B)[None, :, None, :]
-        )  # (K, M, 3, T)
-        speed = (
-            speed_cost_from_speed(np.sqrt(moved2), p.speed_max_m_s, p.speed_weight_s_m)
-            - speed_cost_from_speed(np.sqrt(speed2), p.speed_max_m_s, p.speed_weight_s_m)[
-                :, None, None
-            ]
-        )
-        shift_ne = h * G[:, None, :, None] * np.eye(3)[:2][None, :, None, :]  # (M, 2, T, 3)
-        d_moved = np.asarray(
-            ctx.obstacles.distance(pos[:, None, None, 1:, :] + shift_ne), dtype=float
-        )  # (K, M, 2, T)
+        ctrl_jt = np.ascontiguousarray(ctrl.transpose(0, 2, 1))  # (K, 3, T)
+        base_speed = speed_cost_from_speed(np.sqrt(speed2), umax, w_v)[:, None]  # (K, 1)
+        speed = np.empty_like(quadratic)  # (K, M, 3)
+        # one control point at a time keeps the (K, 3, T) temporaries in cache
+        for m, hB in enumerate(h * B):
+            moved2 = 2 * ctrl_jt + hB  # (K, 3, T): |u + h B e_j|^2 = |u|^2 + h B (2 u_j + h B)
+            moved2 *= hB
+            moved2 += speed2[:, None, :]
+            speed[:, m, :] = speed_cost_from_speed(np.sqrt(moved2, out=moved2), umax, w_v)
+        speed -= base_speed[:, :, None]
+        hG = h * G  # (M, T) north or east move of every predicted state
+        north, east = pos[:, None, 1:, 0], pos[:, None, 1:, 1]  # (K, 1, T)
+        base = cost.obstacle_part(samples.d)[:, None]  # (K, 1)
         obstacle = np.zeros_like(quadratic)
-        obstacle[:, :, :2] = (
-            cost.obstacle_part(d_moved) - cost.obstacle_part(samples.d)[:, None, None]
-        )
+        obstacle[:, :, 0] = cost.obstacle_part(distance_ne(ctx.obstacles, north + hG, east)) - base
+        obstacle[:, :, 1] = cost.obstacle_part(distance_ne(ctx.obstacles, north, east + hG)) - base
         return (quadratic + speed + obstacle) / h
