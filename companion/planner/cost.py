@@ -63,9 +63,19 @@ def collision_cost(d: np.ndarray, collision_distance_m: float, cost: float) -> n
     return cost * np.count_nonzero(d <= collision_distance_m, axis=-1)
 
 
+COLLISION_RAMP_M = 0.05  # depth over which the gradient's collision ramp climbs (see below)
+
+
 @dataclass(frozen=True)
 class CostGradient:
-    """dS/dpos (K, T, 3) at pos[:, 1:] and dS/dctrl (K, T, 3); collisions add no gradient."""
+    """dS/dpos (K, T, 3) at pos[:, 1:] and dS/dctrl (K, T, 3).
+
+    The collision term is an indicator with no gradient of its own. For the gradient only,
+    each step inside the collision distance gets the slope of a ramp that climbs the whole
+    ``collision_cost`` over ``COLLISION_RAMP_M``, so a colliding sample is pushed out along
+    the distance gradient, as the numeric differences push it (their jump of collision_cost
+    over a step of a few cm); without it SVGD at a wall lowered the collision-free share.
+    """
 
     d_pos: np.ndarray
     d_ctrl: np.ndarray
@@ -78,6 +88,8 @@ class TrajectoryCost:
         self.params = params
         self.q = np.asarray(params.goal_weight)
         self.r = np.asarray(params.control_weight)
+        # -dS/dd inside the collision distance, for ``gradient`` only (see CostGradient)
+        self._collision_slope = params.collision_cost / COLLISION_RAMP_M
 
     def distances(self, pos: np.ndarray, obstacles: ObstacleDistance) -> np.ndarray:
         """d (..., T) at the predicted states pos[..., 1:, :], as float64."""
@@ -116,6 +128,7 @@ class TrajectoryCost:
         S = self.from_parts(pos, ctrl, d, goal_ned_m)
         d_pos = 2.0 * (pos[:, 1:, :] - goal_ned_m) * self.q
         barrier = np.where(d > p.min_distance_m, -p.obstacle_weight_m / (d * d), 0.0)
+        barrier -= np.where(d <= p.collision_distance_m, self._collision_slope, 0.0)
         d_pos += barrier[..., None] * grad_d
         speed = np.linalg.norm(ctrl, axis=-1, keepdims=True)
         over = speed > p.speed_max_m_s
