@@ -2,8 +2,9 @@
 
 Every planner runs warm-started steps from a fixed pose in a fixed forest, once against the
 exact cylinders and once against a distance field built from a 360-beam scan (exact ray cast
-from the same pose, computed here). The field is built once; its build time is reported on
-its own line. Thread pools must be limited to one thread before numpy is imported: the
+from the same pose, computed here). The field is built once; the build time of the field the
+daemon builds (the same hits plus their 0.6 m shadow) is reported on its own line, wall and
+thread CPU. Thread pools must be limited to one thread before numpy is imported: the
 ``scp-bench`` entry point (companion/cli/bench.py) sets OMP/OPENBLAS/MKL_NUM_THREADS=1.
 """
 
@@ -28,6 +29,7 @@ from companion.planner import (
 
 BEAMS = 360
 RANGE_MAX_M = 12.0
+SHADOW_DEPTH_M = 0.6  # companion.perception's default: the field the daemon builds each step
 START_NED_M = np.array([0.0, 0.0, -2.0])
 GOAL_NED_M = np.array([25.0, 0.0, -2.0])
 
@@ -48,8 +50,14 @@ def ray_cast_points_ne(
     pos_ne_m: np.ndarray,
     beams: int = BEAMS,
     range_max_m: float = RANGE_MAX_M,
+    shadow_depth_m: float = 0.0,
+    shadow_spacing_m: float = 0.1,
 ) -> np.ndarray:
-    """Exact hit points (P, 2) of ``beams`` evenly spread horizontal rays against cylinders."""
+    """Exact hit points (P, 2) of ``beams`` evenly spread horizontal rays against cylinders.
+
+    With ``shadow_depth_m`` > 0 each hit also gets points every ``shadow_spacing_m`` behind
+    it along its ray, up to that depth (as companion.perception marks the shadow solid).
+    """
     angles = np.arange(beams) * (2 * np.pi / beams)
     ray = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (B, 2) north/east unit vectors
     rel = cylinders[None, :, :2] - pos_ne_m[None, None, :]  # (1, N, 2)
@@ -61,7 +69,9 @@ def ray_cast_points_ne(
     entry = np.where(entry >= 0, entry, np.inf)
     rng_m = entry.min(axis=1)  # (B,)
     seen = rng_m <= range_max_m
-    return pos_ne_m[None, :] + ray[seen] * rng_m[seen, None]
+    depths = np.arange(0.0, shadow_depth_m + 1e-9, shadow_spacing_m)  # (S,), 0 = the hit
+    ranges = (rng_m[seen, None] + depths[None, :]).reshape(-1)  # (P,)
+    return pos_ne_m[None, :] + np.repeat(ray[seen], len(depths), axis=0) * ranges[:, None]
 
 
 @dataclass(frozen=True)
@@ -124,11 +134,8 @@ def run(repeats: int) -> dict:
     """All rows as a dict: field build time and, per case and obstacle model, median ms and Hz."""
     cylinders = forest_cylinders()
     points = ray_cast_points_ne(cylinders, START_NED_M[:2])
-    builds = []
-    for _ in range(max(repeats // 3, 3)):
-        t0 = time.perf_counter()
-        field = ScanDistanceField.from_points(points, START_NED_M[:2])
-        builds.append(time.perf_counter() - t0)
+    shadowed = ray_cast_points_ne(cylinders, START_NED_M[:2], shadow_depth_m=SHADOW_DEPTH_M)
+    field = ScanDistanceField.from_points(points, START_NED_M[:2])
     models = {"cylinders": CylinderDistance(cylinders), "scan_field": field}
     rows = []
     for case in cases():
@@ -140,13 +147,27 @@ def run(repeats: int) -> dict:
             row[f"{name}_hz"] = round(1.0 / med, 1)
             row[f"{name}_cpu_ms"] = round(float(np.median(cpu)) * 1e3, 3)
         rows.append(row)
+    build_wall, build_cpu = time_field_build(shadowed, max(repeats, 10))
     return {
         "repeats": repeats,
         "cylinders": len(cylinders),
         "scan_points": len(points),
-        "field_build_ms": round(float(np.median(builds)) * 1e3, 3),
+        "shadowed_points": len(shadowed),
+        "field_build_ms": round(build_wall * 1e3, 3),
+        "field_build_cpu_ms": round(build_cpu * 1e3, 3),
         "rows": rows,
     }
+
+
+def time_field_build(points_ne_m: np.ndarray, repeats: int) -> tuple[float, float]:
+    """Median (wall s, thread CPU s) of ScanDistanceField.from_points on the default grid."""
+    wall, cpu = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        ScanDistanceField.from_points(points_ne_m, START_NED_M[:2])
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def format_table(result: dict) -> str:
@@ -154,7 +175,9 @@ def format_table(result: dict) -> str:
     head = f"{'planner':34s}" + "".join(f"{c:>9s}" for c in cols)
     lines = [
         f"median of {result['repeats']} steps, single thread; {result['cylinders']} cylinders; "
-        f"scan field from {result['scan_points']} points built in {result['field_build_ms']} ms",
+        f"scan field from {result['scan_points']} hits",
+        f"field build with {SHADOW_DEPTH_M} m shadow ({result['shadowed_points']} points, "
+        f"default grid): {result['field_build_ms']} ms wall, {result['field_build_cpu_ms']} ms cpu",
         head,
         "-" * len(head),
     ]
