@@ -18,7 +18,7 @@ import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Self
 
 import numpy as np
 
@@ -37,7 +37,28 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-class FlightLog:
+class _LogFile:
+    """The open file of a flight log: flush, close, and use as a context manager."""
+
+    _fh: IO[str] | None
+
+    def flush(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class FlightLog(_LogFile):
     """Append-only JSON-lines writer with per-kind throttling.
 
     ``throttle_s`` maps a kind to the minimum interval between two records of that kind;
@@ -70,22 +91,6 @@ class FlightLog:
         self._fh.write(json.dumps(record, separators=(",", ":")) + "\n")
         return True
 
-    def flush(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
-
-    def close(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
-
-    def __enter__(self) -> FlightLog:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
 CSV_COLUMNS = (
     "t", "state", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_rad",
     "sp_vn_m_s", "sp_ve_m_s", "sp_vd_m_s", "planner_ms", "min_clearance_m",
@@ -93,7 +98,7 @@ CSV_COLUMNS = (
 )
 
 
-class CsvFlightLog:
+class CsvFlightLog(_LogFile):
     """Flat CSV flight log with FlightLog's ``write`` interface.
 
     A row is written for each ``odometry`` record, at most one per ``row_interval_s``, with
@@ -157,20 +162,6 @@ class CsvFlightLog:
         self._clearance_m = math.inf
         return True
 
-    def flush(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
-
-    def close(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
-
-    def __enter__(self) -> CsvFlightLog:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def read_flight_csv(path: str | Path) -> list[dict[str, Any]]:
