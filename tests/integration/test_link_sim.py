@@ -4,7 +4,6 @@ telemetry, arming, takeoff, the offboard mode, a velocity leg and hold on exit."
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import time
@@ -17,14 +16,9 @@ from companion.autopilot import make_autopilot
 from companion.link import LinkParams, MavlinkLink
 from companion.link import events as ev
 from companion.perception import ObstacleScan
+from tests.integration.support import free_udp_port
 
 SCP_SIM = Path(sys.executable).with_name("scp-sim")
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Recorder:

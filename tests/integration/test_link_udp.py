@@ -12,12 +12,7 @@ from companion.link import LinkParams, MavlinkLink
 from companion.link import events as ev
 from companion.link.mavlink_link import mavlink, mavutil
 from companion.link.modes import px4_custom_mode
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.integration.support import free_udp_port
 
 
 class Peer:

@@ -3,7 +3,7 @@ refused, GUIDED, takeoff, velocity setpoints, the 3 s continue-then-stop, nose i
 
 import math
 
-from tests.integration.test_sim_support import SimProcess, client, command, free_udp_port, wait_msg
+from tests.integration.support import SimProcess, client, command, free_udp_port, wait_msg
 
 SPEED = 5.0
 VEL_ONLY = 0x0DC7

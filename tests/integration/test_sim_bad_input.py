@@ -7,7 +7,7 @@ import struct
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from tests.integration.test_sim_support import SimProcess, client, command, free_udp_port, wait_msg
+from tests.integration.support import SimProcess, client, command, free_udp_port, wait_msg
 
 
 def _mavlink2_frame(msgid: int, payload: bytes, seq: int = 0) -> bytes:

@@ -5,7 +5,7 @@ per revolution with increment_f and angle_offset."""
 import math
 import time
 
-from tests.integration.test_sim_support import SimProcess, client, free_udp_port, wait_msg
+from tests.integration.support import SimProcess, client, free_udp_port, wait_msg
 
 SPEED = 4.0
 

@@ -5,7 +5,7 @@ the same vehicle. Also: --record is written on SIGTERM."""
 import json
 import time
 
-from tests.integration.test_sim_support import (
+from tests.integration.support import (
     SimProcess,
     client,
     command,

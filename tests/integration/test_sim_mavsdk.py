@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from tests.integration.test_sim_support import SimProcess, free_udp_port
+from tests.integration.support import SimProcess, free_udp_port
 
 mavsdk = pytest.importorskip("mavsdk.asyncio")
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402

@@ -4,7 +4,7 @@ OBSTACLE_DISTANCE cast from its own forest at the autopilot's reported pose."""
 
 import json
 
-from tests.integration.test_sim_support import (
+from tests.integration.support import (
     SimProcess,
     client,
     command,

@@ -7,7 +7,7 @@ import socket
 
 from pymavlink import mavutil
 
-from tests.integration.test_sim_support import SimProcess, command, wait_msg
+from tests.integration.support import SimProcess, command, wait_msg
 
 
 def test_tcp_client_connection(tmp_path):
