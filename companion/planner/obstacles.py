@@ -125,7 +125,8 @@ class ScanDistanceField:
         coef[..., 0] = d00
         np.subtract(d10, d00, out=coef[..., 1])
         np.subtract(d01, d00, out=coef[..., 2])
-        coef[..., 3] = d11 - d10 - d01 + d00
+        np.subtract(d11, d01, out=coef[..., 3])  # (d11 - d01) - (d10 - d00)
+        coef[..., 3] -= coef[..., 1]
         self._coef = coef.reshape(nx * ny, 4)
         self._inv_res = 1.0 / self.resolution_m
 
