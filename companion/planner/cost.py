@@ -20,9 +20,13 @@ from companion.planner.params import CostParams
 
 def goal_cost(pos: np.ndarray, goal_ned_m: np.ndarray, q: np.ndarray) -> np.ndarray:
     """sum_t dx' Q dx with Q = diag(q); pos (..., T+1, 3)."""
-    dx = pos[..., 1:, :] - goal_ned_m
+    states = pos[..., 1:, :]
+    T = states.shape[-2]
+    # subtract on the flattened (t, j) with the goal tiled: broadcasting a trailing axis of
+    # 3 is several times slower
+    dx = states.reshape(*states.shape[:-2], 3 * T) - np.tile(goal_ned_m, T)  # (..., 3T)
     dx *= dx
-    return _weighted_sum(dx, q)
+    return dx @ np.tile(q, T)
 
 
 def control_cost(ctrl: np.ndarray, r: np.ndarray) -> np.ndarray:
