@@ -7,7 +7,8 @@
 
 Modules: params (parameter dataclasses), dynamics (linear point mass), spline (T x M matrix),
 cost (the paper's terms), obstacles (distance interface, cylinders, scan field), svgd, mppi
-(the shared loop, vanilla MPPI), scp (SCP-MPPI with and without SVGD).
+(the shared loop, vanilla MPPI), scp (SCP-MPPI with and without SVGD), memory (the heap
+setting a planner applies once so large steps reuse their temporaries).
 """
 
 import numpy as np
