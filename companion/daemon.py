@@ -34,6 +34,7 @@ from companion.perception import (
     min_clearance_raw,
     scan_to_points_ne,
 )
+from companion.planner import ScanDistanceField
 from companion.planner.types import PlannerState, PlanResult
 from companion.state import VehicleStateTracker
 from companion.supervisor import (
@@ -65,6 +66,8 @@ EXIT_CODES: dict[str, int] = {
     "takeoff_timeout": 7,
     "engage_refused": 7,
     "interrupted": 8,
+    "disarmed": 9,
+    "landed": 10,
 }
 
 
@@ -123,6 +126,24 @@ def sample_plan(plan: PlanResult, stamp_s: float, now_s: float) -> np.ndarray | 
     if t >= controls.shape[0]:
         return None
     return np.array(controls[max(t, 0)], dtype=float)
+
+
+def guard_points_ne(scan: ObstacleScan, pos_ned_m: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """(3 H, 2) hits for the clearance guard: each sector's range at its centre and both edges.
+
+    An OBSTACLE_DISTANCE sector reports the minimum range anywhere in its width, but the
+    decoder places it at the sector's centre; the true nearest point may lie up to half a
+    sector aside (0.26 m at 6 m for 5-degree sectors), which matters when sliding past a
+    trunk. Repeating the range at both edges makes the guard conservative.
+    """
+    centre = scan_to_points_ne(scan, pos_ned_m, yaw_rad)  # (H, 2)
+    bearings = scan.bearings_rad
+    if bearings.shape[0] < 2 or centre.shape[0] == 0:
+        return centre
+    half_rad = 0.5 * float(np.median(np.abs(np.diff(bearings))))
+    edges = [scan_to_points_ne(replace(scan, bearings_rad=bearings + d), pos_ned_m, yaw_rad)
+             for d in (-half_rad, half_rad)]
+    return np.concatenate([centre, *edges])
 
 
 def _wrap(angle_rad: float) -> float:
@@ -190,6 +211,8 @@ class Daemon:
         self._min_clearance_m = math.inf
         self.setpoints_sent = 0
         self.last_setpoint_s: float | None = None
+        self._streaming = False  # the previous tick sent a setpoint too
+        self._setpoint_gap_max_s = 0.0  # longest gap inside an uninterrupted stream
         self._released = False
 
     # ---------------------------------------------------------------- events
@@ -260,7 +283,8 @@ class Daemon:
         if not np.isfinite(scan.ranges_m).any():
             return
         points = scan_to_points_ne(scan, pose.pos_ned_m, pose.yaw_rad)  # (P, 2) raw hits
-        self._recent_hits.append((scan.time_s, points))
+        self._recent_hits.append((scan.time_s, guard_points_ne(scan, pose.pos_ned_m,
+                                                               pose.yaw_rad)))
         clearance_m = min_clearance_raw(scan)
         if self._flying_since_s is not None and self._flight_end_s is None:
             self._min_clearance_m = min(self._min_clearance_m, clearance_m)
@@ -279,8 +303,14 @@ class Daemon:
         """One planner step (worker thread): field, shift, plan. Never raises."""
         started = time.perf_counter()
         try:
+            # only the snapshot under the lock: the main thread adds scans under it, and a
+            # field build (tens of ms, GIL held) must never delay the setpoint stream
             with self._perception_lock:
-                distances = self.perception.field(state.pos_ned_m[:2], now_s)
+                points = self.perception.points(now_s)  # (Q, 2)
+            pp = self.perception.params
+            distances = ScanDistanceField.from_points(
+                points, np.asarray(state.pos_ned_m[:2], dtype=np.float64),
+                half_width_m=pp.grid_half_size_m, resolution_m=pp.grid_resolution_m)
             if self._plan is not None:
                 self.planner.shift(max(0.0, stamp_s - self._plan_stamp_s))
             plan = self.planner.plan(state, self.goal_ned_m, distances)
@@ -344,13 +374,20 @@ class Daemon:
             )
 
     # ---------------------------------------------------------------- one tick
-    def _raw_hits(self, now_s: float) -> np.ndarray | None:
-        """(H, 2) raw scan hits (north, east) of the scans of the last guard_window_s."""
+    def _raw_hits(self) -> np.ndarray | None:
+        """(H, 2) raw scan hits (north, east) of the newest scan and those of the
+        guard_window_s before it.
+
+        The newest scan always counts, however old: hits are fixed in the local frame, so
+        they stay true while the vehicle moves, and a late scan (load, a slow sensor) must
+        never switch the guard off; stale scans make the supervisor brake anyway.
+        """
         window = self.params.control.guard_window_s
-        while len(self._recent_hits) > 1 and now_s - self._recent_hits[0][0] > window:
-            self._recent_hits.popleft()
-        if not self._recent_hits or now_s - self._recent_hits[-1][0] > window:
+        if not self._recent_hits:
             return None
+        newest_s = self._recent_hits[-1][0]
+        while newest_s - self._recent_hits[0][0] > window:
+            self._recent_hits.popleft()
         return np.concatenate([pts for _, pts in self._recent_hits])
 
     @staticmethod
@@ -368,7 +405,7 @@ class Daemon:
         plan_vel = None
         if self._plan is not None:
             plan_vel = sample_plan(self._plan, self._plan_stamp_s, now_s)
-        hits = self._raw_hits(now_s)
+        hits = self._raw_hits()
         clearance, nearest = self._nearest(hits, pos)
         scan_age = math.inf if self._scan_age_ref_s is None else max(
             0.0, now_s - self._scan_age_ref_s)
@@ -382,6 +419,7 @@ class Daemon:
             armable=self.autopilot is not None and self.autopilot.is_armable(),
             in_air=self.state.in_air(),
             pos_ned_m=pos,
+            vel_ned_m_s=None if odom is None else np.asarray(odom.vel_ned_m_s),
             home_ned_m=self.home_ned_m,
             goal_ned_m=self.goal_ned_m,
             plan_vel_ned_m_s=plan_vel,
@@ -458,7 +496,11 @@ class Daemon:
         for req in d.requests:
             self._request(req)
         if d.setpoint is Setpoint.NONE or d.vel_ned_m_s is None or self.autopilot is None:
+            self._streaming = False
             return
+        if self._streaming and self.last_setpoint_s is not None:
+            self._setpoint_gap_max_s = max(self._setpoint_gap_max_s, now_s - self.last_setpoint_s)
+        self._streaming = True
         yaw_rate = self._yaw_rate(d.vel_ned_m_s) if self.params.control.face_travel else None
         self.autopilot.send_velocity(d.vel_ned_m_s, yaw_rate)
         self.setpoints_sent += 1
@@ -594,6 +636,7 @@ class Daemon:
             "planner_step_ms_median": (round(1e3 * statistics.median(self._plan_step_s), 2)
                                        if self._plan_step_s else None),
             "setpoints_sent": self.setpoints_sent,
+            "setpoint_gap_max_ms": round(1e3 * self._setpoint_gap_max_s, 1),
             "rejected": self.rejected_counts(),
             "before_autopilot": int(getattr(self.link, "counters", {}).get("before_autopilot", 0)),
         }

@@ -2,7 +2,8 @@
 
 Exit codes of ``run``: 0 goal reached; 1 internal error; 2 bad flags or config;
 3 --timeout-s elapsed; 4 the pilot took over; 5 link lost (not re-engaged);
-6 geofence; 7 the autopilot could not be armed, taken off or engaged; 8 SIGINT/SIGTERM.
+6 geofence; 7 the autopilot could not be armed, taken off or engaged; 8 SIGINT/SIGTERM;
+9 the vehicle disarmed while we flew (crash, kill switch); 10 it landed under us.
 """
 
 from __future__ import annotations

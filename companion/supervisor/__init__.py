@@ -6,6 +6,10 @@ from companion.supervisor.limits import (
     backaway_velocity,
     clamp_velocity,
     limit_approach,
+    limit_sweep,
+    predicted_clearance_m,
+    stop_distance_m,
+    stop_speed_m_s,
 )
 from companion.supervisor.machine import (
     ENGAGED,
@@ -40,4 +44,8 @@ __all__ = [
     "backaway_velocity",
     "clamp_velocity",
     "limit_approach",
+    "limit_sweep",
+    "predicted_clearance_m",
+    "stop_distance_m",
+    "stop_speed_m_s",
 ]

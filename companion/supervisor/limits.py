@@ -104,14 +104,88 @@ def backaway_velocity(
     return clamp_velocity(vel, pos_ned_m, lim)
 
 
+def stop_speed_m_s(free_m: np.ndarray, lim: LimitParams) -> np.ndarray:
+    """Largest speed that stops within free_m: solves v * t_r + v^2 / (2 a) = free for v >= 0."""
+    a, t_r = lim.approach_decel_m_s2, lim.approach_reaction_s
+    free = np.maximum(np.asarray(free_m, dtype=float), 0.0)
+    return -a * t_r + np.sqrt((a * t_r) ** 2 + 2.0 * a * free)
+
+
+def stop_distance_m(speed_m_s: float, lim: LimitParams) -> float:
+    """Distance flown before standing still from speed_m_s (reaction, then braking)."""
+    v = abs(float(speed_m_s))
+    return v * lim.approach_reaction_s + v * v / (2.0 * lim.approach_decel_m_s2)
+
+
 def approach_speed_m_s(distance_m: np.ndarray, lim: LimitParams) -> np.ndarray:
     """Largest speed toward a hit at distance_m that can still stop by approach_stop_m.
 
     Solves v * t_r + v^2 / (2 a) = d - d_stop for v >= 0 (0 when already inside d_stop).
     """
-    a, t_r = lim.approach_decel_m_s2, lim.approach_reaction_s
-    free = np.maximum(np.asarray(distance_m, dtype=float) - lim.approach_stop_m, 0.0)
-    return -a * t_r + np.sqrt((a * t_r) ** 2 + 2.0 * a * free)
+    return stop_speed_m_s(np.asarray(distance_m, dtype=float) - lim.approach_stop_m, lim)
+
+
+def _contact_along_m(
+    rel_ne_m: np.ndarray, dir_ne: np.ndarray, radius_m: float
+) -> np.ndarray:
+    """Distance along unit dir_ne (2,) at which a disc of radius_m first touches each point.
+
+    rel_ne_m: (H, 2) points relative to the disc's centre -> (H,): inf for points the swept
+    disc never touches (beside the path or behind it), 0 for points already inside the disc
+    and ahead (moving away from a point inside the disc is allowed).
+    """
+    along = rel_ne_m @ dir_ne  # (H,)
+    cross2 = np.maximum(np.einsum("ij,ij->i", rel_ne_m, rel_ne_m) - along**2, 0.0)  # (H,)
+    inside = (np.einsum("ij,ij->i", rel_ne_m, rel_ne_m) < radius_m**2) & (along > 0.0)
+    touch = (cross2 < radius_m**2) & (along > 0.0)
+    contact = np.where(touch, along - np.sqrt(np.maximum(radius_m**2 - cross2, 0.0)), np.inf)
+    return np.where(inside, 0.0, np.maximum(contact, 0.0))
+
+
+def limit_sweep(
+    vel_ned_m_s: np.ndarray, pos_ned_m: np.ndarray, hits_ne_m: np.ndarray | None,
+    lim: LimitParams,
+) -> np.ndarray:
+    """Slow down (keeping the direction) so the vehicle's path, swept by a disc of
+    guard_clearance_m, can stop before touching any raw hit.
+
+    This covers what limit_approach cannot: sliding past a trunk whose nearest hits are
+    beside the path, not ahead of it. vel_ned_m_s: (3,), hits_ne_m: (H, 2) -> (3,).
+    """
+    vel = np.asarray(vel_ned_m_s, dtype=float).copy()
+    speed = float(np.hypot(vel[0], vel[1]))
+    if hits_ne_m is None or len(hits_ne_m) == 0 or speed < 1e-9 or not math.isfinite(speed):
+        return vel
+    rel = np.asarray(hits_ne_m, dtype=float) - np.asarray(pos_ned_m[:2], dtype=float)  # (H, 2)
+    contact = float(np.min(_contact_along_m(rel, vel[:2] / speed, lim.guard_clearance_m)))
+    if not math.isfinite(contact):
+        return vel
+    allowed = float(stop_speed_m_s(contact, lim))
+    if speed > allowed:
+        vel[:2] *= allowed / speed
+    return vel
+
+
+def predicted_clearance_m(
+    pos_ned_m: np.ndarray, vel_ned_m_s: np.ndarray | None, hits_ne_m: np.ndarray | None,
+    lim: LimitParams,
+) -> float:
+    """Closest any raw hit comes to the vehicle while it brakes from its actual velocity.
+
+    The vehicle lags its setpoints (velocity time constant, acceleration limit), so a safe
+    setpoint does not make the motion already under way safe: this is the distance from the
+    hits (H, 2) to the straight stopping path of stop_distance_m(speed). inf without hits.
+    """
+    if hits_ne_m is None or len(hits_ne_m) == 0 or vel_ned_m_s is None:
+        return math.inf
+    rel = np.asarray(hits_ne_m, dtype=float) - np.asarray(pos_ned_m[:2], dtype=float)  # (H, 2)
+    speed = float(np.hypot(vel_ned_m_s[0], vel_ned_m_s[1]))
+    dist = np.linalg.norm(rel, axis=1)  # (H,)
+    if not math.isfinite(speed) or speed < 1e-9:
+        return float(dist.min())
+    u = np.asarray(vel_ned_m_s[:2], dtype=float) / speed
+    along = np.clip(rel @ u, 0.0, stop_distance_m(speed, lim))  # (H,)
+    return float(np.min(np.linalg.norm(rel - along[:, None] * u, axis=1)))
 
 
 def limit_approach(

@@ -9,9 +9,11 @@ is testable with hand-made observations.
     WAIT_LINK -> WAIT_DATA -> [WAIT_ARMABLE -> ARMING -> TAKEOFF]   (auto_arm_takeoff)
                            -> [WAIT_AIRBORNE]                       (pilot arms and takes off)
               -> PRESTREAM -> ENGAGING -> FLYING -> ARRIVED
-    FLYING <-> GUARD (raw clearance below the guard), FLYING -> BRAKING -> HOLDING (stale data
-    or planner fault, resume when healthy), any engaged state -> PILOT (mode taken away) or
-    LINK_LOST; FLYING -> GEOFENCE. Terminal states carry an exit reason.
+    FLYING <-> GUARD (raw clearance, or the clearance left while braking from the actual
+    velocity, below the guard), FLYING -> BRAKING -> HOLDING (stale data or planner fault,
+    resume when healthy), any engaged state -> PILOT (mode taken away), LINK_LOST or DISARMED
+    (the vehicle disarmed or landed under us: crash, kill switch); FLYING -> GEOFENCE.
+    Terminal states carry an exit reason. Once engaged, the supervisor never arms again.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ from companion.supervisor.limits import (
     backaway_velocity,
     clamp_velocity,
     limit_approach,
+    limit_sweep,
+    predicted_clearance_m,
 )
 
 log = logging.getLogger(__name__)
@@ -54,6 +58,7 @@ class State(enum.Enum):
     PILOT = "PILOT"
     LINK_LOST = "LINK_LOST"
     GEOFENCE = "GEOFENCE"
+    DISARMED = "DISARMED"
     FAILED = "FAILED"
 
 
@@ -90,7 +95,9 @@ class Setpoint(enum.Enum):
 ENGAGED = frozenset(
     {State.PRESTREAM, State.ENGAGING, State.FLYING, State.GUARD, State.BRAKING, State.HOLDING}
 )
-TERMINAL = frozenset({State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENCE, State.FAILED})
+TERMINAL = frozenset(
+    {State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENCE, State.DISARMED, State.FAILED}
+)
 
 
 @dataclass(frozen=True)
@@ -163,6 +170,7 @@ class Observation:
     armable: bool = False
     in_air: bool = False
     pos_ned_m: np.ndarray | None = None  # (3,)
+    vel_ned_m_s: np.ndarray | None = None  # (3,) the vehicle's actual velocity (odometry)
     home_ned_m: np.ndarray | None = None  # (3,) where the mission started
     goal_ned_m: np.ndarray | None = None  # (3,)
     plan_vel_ned_m_s: np.ndarray | None = None  # (3,) the plan sampled now, None if none valid
@@ -214,6 +222,7 @@ class Supervisor:
         self._transition: Transition | None = None
         self._requests: list[Request] = []
         self._pilot_waiting = False
+        self._has_engaged = False  # once we commanded, never arm or take off again
 
     # ------------------------------------------------------------------ helpers
     def _go(self, obs: Observation, to: State, reason: str, **context: object) -> None:
@@ -222,6 +231,7 @@ class Supervisor:
         self._transition = Transition(obs.now_s, self.state, to, full)
         log.warning("supervisor from=%s to=%s %s", self.state.value, to.value, full)
         self.state = to
+        self._has_engaged = self._has_engaged or to in ENGAGED
         self._entered_s = obs.now_s
         self._last_request_s.clear()
 
@@ -261,6 +271,12 @@ class Supervisor:
             return math.inf
         return float(np.linalg.norm(obs.goal_ned_m - obs.pos_ned_m))
 
+    def _predicted_clearance_m(self, obs: Observation) -> float:
+        if obs.pos_ned_m is None:
+            return math.inf
+        return predicted_clearance_m(obs.pos_ned_m, obs.vel_ned_m_s, obs.hits_ne_m,
+                                     self.params.limits)
+
     def _alt_m(self, obs: Observation) -> float:
         return -float(obs.pos_ned_m[2]) if obs.pos_ned_m is not None else 0.0
 
@@ -289,12 +305,15 @@ class Supervisor:
             return None
         if setpoint is Setpoint.ZERO:
             return _ZERO.copy()
+        assert obs.pos_ned_m is not None
         if setpoint is Setpoint.BACKAWAY:
-            assert obs.pos_ned_m is not None
-            return backaway_velocity(obs.pos_ned_m, obs.nearest_hit_ne_m, lim)
-        assert obs.plan_vel_ned_m_s is not None and obs.pos_ned_m is not None
-        vel = limit_approach(obs.plan_vel_ned_m_s, obs.pos_ned_m, obs.hits_ne_m, lim)
-        return clamp_velocity(vel, obs.pos_ned_m, lim)
+            vel = backaway_velocity(obs.pos_ned_m, obs.nearest_hit_ne_m, lim)
+        else:
+            assert obs.plan_vel_ned_m_s is not None
+            vel = obs.plan_vel_ned_m_s
+        vel = clamp_velocity(limit_approach(vel, obs.pos_ned_m, obs.hits_ne_m, lim),
+                             obs.pos_ned_m, lim)
+        return limit_sweep(vel, obs.pos_ned_m, obs.hits_ne_m, lim)
 
     def _advance(self, obs: Observation) -> Setpoint:
         """The transition table; returns the setpoint kind for this tick."""
@@ -311,6 +330,13 @@ class Supervisor:
                     self._fail(obs, State.LINK_LOST, "link_lost", was=s.value)
             elif s is not State.WAIT_LINK:
                 self._go(obs, State.WAIT_LINK, "link_lost", was=s.value)
+            return Setpoint.NONE
+
+        if s in ENGAGED and (not obs.armed or not obs.in_air):
+            # crashed, killed or landed under us: nothing left to fly, never re-arm
+            why = "disarmed" if not obs.armed else "landed"
+            self._fail(obs, State.DISARMED, why, was=s.value, mode=obs.mode.value,
+                       alt_m=f"{self._alt_m(obs):.2f}")
             return Setpoint.NONE
 
         if s in ENGAGED and s is not State.PRESTREAM and self._pilot_took_over(obs):
@@ -353,6 +379,10 @@ class Supervisor:
                 self._go(obs, State.FLYING, "already_offboard", **ctx)
                 return self._s_flying(obs)
             self._go(obs, State.PRESTREAM, "data_fresh_airborne", **ctx)
+        elif self._has_engaged:
+            # back after a link loss, but the vehicle came down meanwhile: end, do not re-arm
+            self._fail(obs, State.DISARMED, "disarmed" if not obs.armed else "landed",
+                       was="link_lost", mode=obs.mode.value, **ctx)
         elif self.params.auto_arm_takeoff:
             self._go(obs, State.WAIT_ARMABLE, "data_fresh", **ctx)
         else:
@@ -364,7 +394,17 @@ class Supervisor:
             self._go(obs, State.PRESTREAM, "pilot_airborne", alt_m=f"{self._alt_m(obs):.1f}")
         return Setpoint.NONE
 
+    def _disarmed_in_air(self, obs: Observation) -> bool:
+        """Airborne but disarmed (falling, or a stale landed state): never arm in the air."""
+        if obs.in_air and not obs.armed:
+            self._fail(obs, State.DISARMED, "disarmed", was=self.state.value,
+                       alt_m=f"{self._alt_m(obs):.2f}")
+            return True
+        return False
+
     def _s_wait_armable(self, obs: Observation) -> Setpoint:
+        if self._disarmed_in_air(obs):
+            return Setpoint.NONE
         if obs.armed:
             self._go(obs, State.TAKEOFF, "already_armed")
         elif obs.armable:
@@ -376,6 +416,8 @@ class Supervisor:
         return Setpoint.NONE
 
     def _s_arming(self, obs: Observation) -> Setpoint:
+        if self._disarmed_in_air(obs):
+            return Setpoint.NONE
         if obs.armed:
             self._go(obs, State.TAKEOFF, "armed")
             self._request(obs, Request.TAKEOFF)
@@ -437,9 +479,15 @@ class Supervisor:
         done = self._flight_checks(obs)
         if done is not None:
             return done
-        if obs.clearance_m < self.params.limits.guard_clearance_m:
+        lim = self.params.limits
+        if obs.clearance_m < lim.guard_clearance_m:
             self._go(obs, State.GUARD, "clearance", clearance_m=f"{obs.clearance_m:.2f}",
-                     guard_m=self.params.limits.guard_clearance_m)
+                     guard_m=lim.guard_clearance_m)
+            return Setpoint.BACKAWAY
+        predicted = self._predicted_clearance_m(obs)
+        if predicted < lim.guard_clearance_m:
+            self._go(obs, State.GUARD, "clearance_predicted", predicted_m=f"{predicted:.2f}",
+                     clearance_m=f"{obs.clearance_m:.2f}", guard_m=lim.guard_clearance_m)
             return Setpoint.BACKAWAY
         stale = self._stale_reason(obs)
         if stale is not None:
@@ -454,7 +502,8 @@ class Supervisor:
         if done is not None:
             return done
         lim = self.params.limits
-        if obs.clearance_m >= lim.guard_clearance_m + lim.guard_release_m:
+        release_m = lim.guard_clearance_m + lim.guard_release_m
+        if obs.clearance_m >= release_m and self._predicted_clearance_m(obs) >= release_m:
             self._go(obs, State.FLYING, "clearance_ok", clearance_m=f"{obs.clearance_m:.2f}")
             return self._s_flying(obs)
         if obs.scan_age_s > self.params.scan_timeout_s:
