@@ -51,6 +51,19 @@ class LimitParams:
         0.4, lo=0.0, hi=5.0,
         doc="velocity lag + loop latency the approach limit assumes before braking starts",
     )
+    link_loss_coast_s: float = bounded(
+        1.3, lo=0.0, hi=10.0,
+        doc="if our stream stops, the autopilot flies the last setpoint this long before its "
+        "own failsafe brakes (PX4 COM_OF_LOSS_T 1 s + lag; ArduPilot GUIDED: 3 s)",
+    )
+    link_loss_decel_m_s2: float = bounded(
+        2.0, lo=0.0, hi=20.0, lo_open=True,
+        doc="braking deceleration of the autopilot's own failsafe the coast limit assumes",
+    )
+    link_loss_margin_m: float = bounded(
+        0.4, lo=0.0, hi=10.0,
+        doc="vehicle radius + margin a setpoint flown blind through a link loss must keep",
+    )
     approach_horizon_m: float = bounded(
         5.0, lo=0.0, hi=50.0, lo_open=True, doc="hits farther than this do not limit the approach"
     )
@@ -104,11 +117,22 @@ def backaway_velocity(
     return clamp_velocity(vel, pos_ned_m, lim)
 
 
-def stop_speed_m_s(free_m: np.ndarray, lim: LimitParams) -> np.ndarray:
-    """Largest speed that stops within free_m: solves v * t_r + v^2 / (2 a) = free for v >= 0."""
-    a, t_r = lim.approach_decel_m_s2, lim.approach_reaction_s
+def stop_speed_m_s(
+    free_m: np.ndarray, lim: LimitParams, reaction_s: float | None = None,
+    decel_m_s2: float | None = None,
+) -> np.ndarray:
+    """Largest speed that stops within free_m: solves v * t_r + v^2 / (2 a) = free for v >= 0
+    (t_r, a: approach_reaction_s, approach_decel_m_s2 unless given)."""
+    a = lim.approach_decel_m_s2 if decel_m_s2 is None else decel_m_s2
+    t_r = lim.approach_reaction_s if reaction_s is None else reaction_s
     free = np.maximum(np.asarray(free_m, dtype=float), 0.0)
     return -a * t_r + np.sqrt((a * t_r) ** 2 + 2.0 * a * free)
+
+
+def coast_speed_m_s(free_m: np.ndarray, lim: LimitParams) -> np.ndarray:
+    """Largest speed that, flown blind for link_loss_coast_s and then braked by the
+    autopilot's failsafe, stops within free_m (a link loss right after this setpoint)."""
+    return stop_speed_m_s(free_m, lim, lim.link_loss_coast_s, lim.link_loss_decel_m_s2)
 
 
 def stop_distance_m(speed_m_s: float, lim: LimitParams) -> float:
@@ -118,11 +142,14 @@ def stop_distance_m(speed_m_s: float, lim: LimitParams) -> float:
 
 
 def approach_speed_m_s(distance_m: np.ndarray, lim: LimitParams) -> np.ndarray:
-    """Largest speed toward a hit at distance_m that can still stop by approach_stop_m.
+    """Largest speed toward a hit at distance_m that can still stop by approach_stop_m, and
+    that stops short of link_loss_margin_m if the link is lost right now (coast_speed_m_s).
 
     Solves v * t_r + v^2 / (2 a) = d - d_stop for v >= 0 (0 when already inside d_stop).
     """
-    return stop_speed_m_s(np.asarray(distance_m, dtype=float) - lim.approach_stop_m, lim)
+    d = np.asarray(distance_m, dtype=float)
+    return np.minimum(stop_speed_m_s(d - lim.approach_stop_m, lim),
+                      coast_speed_m_s(d - lim.link_loss_margin_m, lim))
 
 
 def _contact_along_m(
@@ -147,7 +174,8 @@ def limit_sweep(
     lim: LimitParams,
 ) -> np.ndarray:
     """Slow down (keeping the direction) so the vehicle's path, swept by a disc of
-    guard_clearance_m, can stop before touching any raw hit.
+    guard_clearance_m, can stop before touching any raw hit, and, swept by a disc of
+    link_loss_margin_m, can coast through a link loss without touching one.
 
     This covers what limit_approach cannot: sliding past a trunk whose nearest hits are
     beside the path, not ahead of it. vel_ned_m_s: (3,), hits_ne_m: (H, 2) -> (3,).
@@ -157,10 +185,10 @@ def limit_sweep(
     if hits_ne_m is None or len(hits_ne_m) == 0 or speed < 1e-9 or not math.isfinite(speed):
         return vel
     rel = np.asarray(hits_ne_m, dtype=float) - np.asarray(pos_ned_m[:2], dtype=float)  # (H, 2)
-    contact = float(np.min(_contact_along_m(rel, vel[:2] / speed, lim.guard_clearance_m)))
-    if not math.isfinite(contact):
-        return vel
-    allowed = float(stop_speed_m_s(contact, lim))
+    u = vel[:2] / speed
+    contact = float(np.min(_contact_along_m(rel, u, lim.guard_clearance_m)))
+    coast = float(np.min(_contact_along_m(rel, u, lim.link_loss_margin_m)))
+    allowed = min(float(stop_speed_m_s(contact, lim)), float(coast_speed_m_s(coast, lim)))
     if speed > allowed:
         vel[:2] *= allowed / speed
     return vel

@@ -96,6 +96,26 @@ def test_no_planner_setpoint_can_steer_into_the_trunk(rng):
                     LIM.guard_clearance_m - 0.1, (pos_ne, plan, d.vel_ned_m_s)
 
 
+def test_setpoint_toward_a_trunk_survives_a_link_loss():
+    # test_link_drop_autopilot_holds (/tmp/pt-safe-0): the link dropped while the setpoint was
+    # 2 m/s almost straight at a trunk 2.9 m ahead; PX4 flew it blind for 1 s, then braked
+    trunk = np.array([4.841, -6.29])
+    pos = np.array([3.46, -2.91, -1.7])
+    hits = trunk + 0.75 * np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 72, endpoint=False)),
+                                    np.sin(a)], axis=1)
+    sup = flying()
+    d = sup.step(obs(1.0, pos_ned_m=pos, plan_vel_ned_m_s=np.array([0.97, -1.75, 0.0]),
+                     hits_ne_m=hits, clearance_m=2.9))
+    v = d.vel_ned_m_s[:2]
+    speed = float(np.linalg.norm(v))
+    blind_m = speed * LIM.link_loss_coast_s + speed**2 / (2 * LIM.link_loss_decel_m_s2)
+    u = v / speed
+    rel = trunk - pos[:2]
+    along = np.clip(rel @ u, 0.0, blind_m)
+    assert np.linalg.norm(rel - along * u) - 0.75 >= LIM.link_loss_margin_m - 0.05
+    assert speed > 0.5  # still flies, only slower
+
+
 def test_sweep_keeps_speed_when_the_path_is_clear_and_allows_moving_away():
     hits = np.array([[5.0, 1.0], [5.0, -1.0]])  # a gap 2 m wide straight ahead
     v = limit_sweep(np.array([2.0, 0.0, 0.0]), np.zeros(3), hits, LIM)
