@@ -28,7 +28,9 @@ class PerceptionParams:
     """Memory, shadow and distance-field grid settings (ranges and meanings in the fields)."""
 
     memory_s: float = bounded(
-        4.0, lo=0.0, hi=600.0, lo_open=True, doc="how long a point is kept after it was last seen"
+        30.0, lo=0.0, hi=600.0, lo_open=True,
+        doc="how long a point is kept after it was last seen (30 s: a trunk that left the view "
+        "still closes the pocket the vehicle backed out of)",
     )
     max_points: int = bounded(
         20000, lo=1, hi=10_000_000, doc="cap on remembered points (newest kept)"

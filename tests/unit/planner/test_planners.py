@@ -36,7 +36,8 @@ def test_l0_equals_scp_without_svgd(seed):
 
 
 def test_result_shapes_and_path_consistency(rng):
-    planner = make_planner(PlannerConfig(kind="scp_svgd"), rng)
+    config = PlannerConfig(kind="scp_svgd").with_changes(dynamics={"model": "velocity"})
+    planner = make_planner(config, rng)
     r = planner.plan(PlannerState(START, np.zeros(3)), GOAL, CylinderDistance(TREES))
     assert r.controls_ned_m_s.shape == (150, 3)
     assert r.path_ned_m.shape == (151, 3) and r.samples_path_ned_m.shape == (50, 151, 3)
@@ -76,9 +77,10 @@ def _fly(config, seed, sensing):
     return False, clearance
 
 
-CONFIGS = {
+CONFIGS = {  # _fly's vehicle takes the command at once: the velocity model matches it
     "mppi": PlannerConfig(kind="mppi").with_changes(
-        mppi={"num_samples": 300, "temperature": 1000.0, "noise_sigma_m_s": (1.0, 1.0, 0.2)}
+        mppi={"num_samples": 300, "temperature": 1000.0, "noise_sigma_m_s": (1.0, 1.0, 0.2)},
+        dynamics={"model": "velocity"},
     ),
     "scp": PlannerConfig(kind="scp"),
     "scp_svgd_analytic": PlannerConfig(kind="scp_svgd").with_changes(svgd={"gradient": "analytic"}),

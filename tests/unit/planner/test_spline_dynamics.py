@@ -21,7 +21,7 @@ def test_spline_matrix_matches_cubic_spline_and_hits_knots(bc, M, rng):
 
 
 def test_velocity_model_is_euler_integration(rng):
-    dyn = PointMassDynamics(DynamicsParams(horizon_steps=20, dt_s=0.1))
+    dyn = PointMassDynamics(DynamicsParams(model="velocity", horizon_steps=20, dt_s=0.1))
     ctrl = rng.normal(size=(5, 20, 3))
     pos0 = np.array([1.0, 2.0, -3.0])
     pos = dyn.rollout(dyn.origin(pos0, np.array([9.0, 9.0, 9.0])), ctrl)
