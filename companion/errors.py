@@ -23,7 +23,7 @@ class LinkError(CompanionError):
     """The MAVLink link could not be opened or failed."""
 
 
-class AutopilotRejected(CompanionError):
+class AutopilotRejected(CompanionError):  # noqa: N818 (the name STYLE.md gives)
     """The autopilot answered a command with a result other than ACCEPTED."""
 
 
