@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.angles import wrap_angle_rad
 from companion.link.events import (
     EkfStatus,
     Health,
@@ -107,8 +108,7 @@ class VehicleStateTracker:
         i = bisect.bisect_right(times, time_s)
         a, b = hist[i - 1], hist[i]
         w = (time_s - a.time_s) / (b.time_s - a.time_s) if b.time_s > a.time_s else 0.0
-        dyaw = (b.yaw_rad - a.yaw_rad + math.pi) % (2 * math.pi) - math.pi
-        yaw = (a.yaw_rad + w * dyaw + math.pi) % (2 * math.pi) - math.pi
+        yaw = wrap_angle_rad(a.yaw_rad + w * wrap_angle_rad(b.yaw_rad - a.yaw_rad))
         pos = (1 - w) * np.asarray(a.pos_ned_m) + w * np.asarray(b.pos_ned_m)
         return Pose(time_s, pos, yaw)
 

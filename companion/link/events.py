@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Literal, Union
 
 import numpy as np
 
+from companion.angles import wrap_angle_rad
+
 if TYPE_CHECKING:
     from companion.perception import ObstacleScan
 
@@ -40,11 +42,6 @@ def _vector3(name: str, value: object, limit: float) -> np.ndarray:
 def _check_time(time_s: float) -> None:
     if not math.isfinite(time_s):
         raise ValueError(f"time_s must be finite, got {time_s}")
-
-
-def wrap_angle_rad(angle_rad: float) -> float:
-    """Angle wrapped into [-pi, pi)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True, eq=False)

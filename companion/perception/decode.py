@@ -34,6 +34,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from companion.angles import wrap_angle_rad
 from companion.perception.scan import FRAME_BODY_FRD, FRAME_NORTH, ObstacleScan, ScanRejected
 
 UINT16_MAX = 65535
@@ -57,11 +58,6 @@ MAV_SENSOR_ROTATION_PITCH_90 = 24
 MAV_SENSOR_ROTATION_PITCH_270 = 25
 _VERTICAL_ORIENTATIONS = (MAV_SENSOR_ROTATION_PITCH_90, MAV_SENSOR_ROTATION_PITCH_270)
 SIGNAL_QUALITY_INVALID = 1
-
-
-def _wrap_rad(angle_rad: np.ndarray) -> np.ndarray:
-    """Wrap angles to [-pi, pi)."""
-    return (angle_rad + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _check_uint(name: str, value: object, max_value: int, reason: str) -> int:
@@ -161,7 +157,7 @@ def scan_from_obstacle_distance(
     ranges_m[(values < min_cm) | (values > max_cm)] = np.nan
     ranges_m[values == max_cm + 1] = np.inf
     ranges_m[values == UINT16_MAX] = np.nan
-    bearings_rad = _wrap_rad(np.deg2rad(offset + increment * np.arange(n_used)))
+    bearings_rad = wrap_angle_rad(np.deg2rad(offset + increment * np.arange(n_used)))
     return ObstacleScan(
         time_s=time_s,
         bearings_rad=bearings_rad,
@@ -208,7 +204,7 @@ def scan_from_distance_sensor(
         range_m = current / 100.0
     return ObstacleScan(
         time_s=time_s,
-        bearings_rad=_wrap_rad(np.array([np.deg2rad(_SENSOR_BEARING_DEG[orient])])),
+        bearings_rad=wrap_angle_rad(np.array([np.deg2rad(_SENSOR_BEARING_DEG[orient])])),
         ranges_m=np.array([range_m]),
         frame=FRAME_BODY_FRD,
         range_min_m=min_cm / 100.0,

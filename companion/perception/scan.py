@@ -12,7 +12,7 @@ FRAME_NORTH = "north"
 FRAMES = (FRAME_BODY_FRD, FRAME_NORTH)
 
 
-class ScanRejected(ValueError):  # noqa: N818 (name fixed by CONTRACTS.md)
+class ScanRejected(ValueError):  # noqa: N818 (the name the link and experiments use)
     """A scan or scan message is malformed and must not be planned on.
 
     ``reason`` is a short stable key (e.g. ``"increment_zero"``) for counters and logs; the
