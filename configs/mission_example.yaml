@@ -34,7 +34,10 @@ goal:
   relative: true
 
 supervisor:
-  # false: take off yourself, switch to OFFBOARD/GUIDED on the RC, and we engage only then.
+  # false: take off yourself, switch to OFFBOARD/GUIDED on the RC, and we engage only then
+  # (while you fly armed we stream zero velocity, which PX4 needs to accept OFFBOARD and both
+  # autopilots ignore in any other mode). Even with true, a vehicle already airborne when the
+  # daemon starts is never taken: it waits for you to select OFFBOARD/GUIDED.
   auto_arm_takeoff: false
   takeoff_alt_m: 2.5
   armable_timeout_s: 120.0        # waiting for pre-arm / EKF (only with auto_arm_takeoff)

@@ -6,9 +6,12 @@ returned :class:`Decision` says which setpoint, if any, goes out and which autop
 to make. The supervisor never touches a socket and never reads a clock, so every transition
 is testable with hand-made observations.
 
-    WAIT_LINK -> WAIT_DATA -> [WAIT_ARMABLE -> ARMING -> TAKEOFF]   (auto_arm_takeoff)
-                           -> [WAIT_AIRBORNE]                       (pilot arms and takes off)
-              -> PRESTREAM -> ENGAGING -> FLYING -> ARRIVED
+    WAIT_LINK -> WAIT_DATA -> WAIT_ARMABLE -> ARMING -> TAKEOFF -> PRESTREAM -> ENGAGING
+                 (auto_arm_takeoff, vehicle on the ground: we take off, so we engage)
+              -> [WAIT_AIRBORNE] -> WAIT_OFFBOARD -> FLYING -> ARRIVED
+                 (the pilot arms and takes off, or the vehicle is already airborne: only the
+                 pilot selects OFFBOARD / GUIDED; we never request it for a vehicle we did not
+                 take off, whatever auto_arm_takeoff says)
     FLYING <-> GUARD (raw clearance, or the clearance left while braking from the actual
     velocity, below the guard), FLYING -> BRAKING -> HOLDING (stale data or planner fault,
     resume when healthy), any engaged state -> PILOT (mode taken away), LINK_LOST or DISARMED
@@ -48,6 +51,7 @@ class State(enum.Enum):
     ARMING = "ARMING"
     TAKEOFF = "TAKEOFF"
     WAIT_AIRBORNE = "WAIT_AIRBORNE"
+    WAIT_OFFBOARD = "WAIT_OFFBOARD"
     PRESTREAM = "PRESTREAM"
     ENGAGING = "ENGAGING"
     FLYING = "FLYING"
@@ -105,7 +109,8 @@ class SupervisorParams:
     """Thresholds and policies of the safety state machine (seconds, metres)."""
 
     auto_arm_takeoff: bool = documented(
-        False, "arm, take off and engage by ourselves (false: the pilot does, we engage after)"
+        False, "arm, take off and engage by ourselves when the vehicle is on the ground (false, "
+        "or already airborne: the pilot takes off and selects OFFBOARD / GUIDED himself)"
     )
     takeoff_alt_m: float = bounded(
         2.0, lo=0.0, hi=100.0, lo_open=True, doc="takeoff altitude above home"
@@ -378,7 +383,13 @@ class Supervisor:
             if obs.mode is Mode.OFFBOARD:
                 self._go(obs, State.FLYING, "already_offboard", **ctx)
                 return self._s_flying(obs)
-            self._go(obs, State.PRESTREAM, "data_fresh_airborne", **ctx)
+            if self._has_engaged:
+                # back after a link loss with reengage_after_link_loss: ours to take again
+                self._go(obs, State.PRESTREAM, "reengage", mode=obs.mode.value, **ctx)
+                return Setpoint.NONE
+            # airborne in a pilot mode and not by our takeoff: never grab it
+            self._go(obs, State.WAIT_OFFBOARD, "airborne_not_ours", mode=obs.mode.value, **ctx)
+            return self._s_wait_offboard(obs)
         elif self._has_engaged:
             # back after a link loss, but the vehicle came down meanwhile: end, do not re-arm
             self._fail(obs, State.DISARMED, "disarmed" if not obs.armed else "landed",
@@ -391,8 +402,20 @@ class Supervisor:
 
     def _s_wait_airborne(self, obs: Observation) -> Setpoint:
         if obs.armed and obs.in_air:
-            self._go(obs, State.PRESTREAM, "pilot_airborne", alt_m=f"{self._alt_m(obs):.1f}")
+            self._go(obs, State.WAIT_OFFBOARD, "pilot_airborne", alt_m=f"{self._alt_m(obs):.1f}")
+            return self._s_wait_offboard(obs)
         return Setpoint.NONE
+
+    def _s_wait_offboard(self, obs: Observation) -> Setpoint:
+        """The pilot flies; we fly once he selects OFFBOARD / GUIDED, and never ask for it.
+
+        Zero velocity is streamed while armed in the air: PX4 accepts a switch to OFFBOARD
+        only while setpoints arrive, and both autopilots ignore them in any other mode.
+        """
+        if obs.mode is Mode.OFFBOARD and obs.armed and obs.in_air and self._data_fresh(obs):
+            self._go(obs, State.FLYING, "pilot_selected_offboard")
+            return self._s_flying(obs)
+        return Setpoint.ZERO if obs.armed and obs.in_air else Setpoint.NONE
 
     def _disarmed_in_air(self, obs: Observation) -> bool:
         """Airborne but disarmed (falling, or a stale landed state): never arm in the air."""

@@ -102,7 +102,7 @@ def test_without_auto_takeoff_waits_for_pilot_airborne():
     d = sup.step(obs(5.0, **ground))
     assert d.state is State.WAIT_AIRBORNE and d.requests == ()
     d = sup.step(obs(6.0, mode=Mode.OTHER))
-    assert d.state is State.PRESTREAM
+    assert d.state is State.WAIT_OFFBOARD and d.requests == ()
 
 
 def test_not_armable_times_out():
@@ -116,13 +116,14 @@ def test_not_armable_times_out():
 
 
 def test_engage_refused_times_out():
-    sup = Supervisor(SupervisorParams(engage_timeout_s=2.0, prestream_s=0.5))
-    o = dict(mode=Mode.OTHER)
-    sup.step(obs(0.0, **o))
-    sup.step(obs(0.1, **o))
-    d = sup.step(obs(0.7, **o))
+    sup = flying(SupervisorParams(engage_timeout_s=2.0, prestream_s=0.5, hold_after_stale_s=0.0))
+    sup.step(obs(0.1, scan_age_s=1.0))
+    assert sup.step(obs(0.15, scan_age_s=1.0)).state is State.HOLDING
+    o = dict(mode=Mode.HOLD)
+    assert sup.step(obs(0.3, **o)).state is State.PRESTREAM
+    d = sup.step(obs(0.8, **o))
     assert d.state is State.ENGAGING
-    d = sup.step(obs(2.8, **o))
+    d = sup.step(obs(2.9, **o))
     assert d.state is State.FAILED and d.exit_reason == "engage_refused"
 
 

@@ -1,0 +1,84 @@
+"""Never grab a vehicle from the pilot: engage only after our own takeoff, or when the pilot
+selects the offboard mode (hand-made observations, injected time)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.supervisor import (
+    Mode,
+    Observation,
+    Request,
+    Setpoint,
+    State,
+    Supervisor,
+    SupervisorParams,
+)
+
+GOAL = np.array([20.0, 0.0, -1.5])
+
+
+def obs(t, **kw) -> Observation:
+    base = dict(now_s=t, link_alive=True, odometry_age_s=0.05, scan_age_s=0.05,
+                mode=Mode.OFFBOARD, armed=True, armable=True, in_air=True,
+                pos_ned_m=np.array([1.0, 0.0, -1.5]), home_ned_m=np.zeros(3), goal_ned_m=GOAL,
+                plan_vel_ned_m_s=np.array([1.0, 0.0, 0.0]))
+    base.update(kw)
+    return Observation(**base)
+
+
+@pytest.mark.parametrize("auto_arm", [False, True])
+@pytest.mark.parametrize("pilot_mode", [Mode.OTHER, Mode.HOLD])
+def test_airborne_vehicle_in_a_pilot_mode_is_never_grabbed(auto_arm, pilot_mode):
+    # e.g. systemd restarted us after a pilot takeover: armed, flying, POSCTL / LOITER
+    sup = Supervisor(SupervisorParams(auto_arm_takeoff=auto_arm, prestream_s=0.5))
+    sup.step(obs(0.0, mode=pilot_mode))
+    for i in range(1, 400):  # 20 s
+        d = sup.step(obs(0.05 * i, mode=pilot_mode))
+        assert d.state is State.WAIT_OFFBOARD, d.state
+        assert d.requests == ()
+        # zero velocity streamed while waiting: PX4 lets the pilot pick OFFBOARD only then
+        assert d.setpoint is Setpoint.ZERO and np.all(d.vel_ned_m_s == 0.0)
+    d = sup.step(obs(20.0, mode=Mode.OFFBOARD))
+    assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
+
+
+def test_waiting_for_offboard_streams_only_while_armed_in_the_air():
+    sup = Supervisor(SupervisorParams(auto_arm_takeoff=False))
+    ground = dict(mode=Mode.OTHER, armed=False, in_air=False)
+    sup.step(obs(0.0, **ground))
+    d = sup.step(obs(0.1, **ground))
+    assert d.state is State.WAIT_AIRBORNE and d.setpoint is Setpoint.NONE
+    d = sup.step(obs(1.0, mode=Mode.OTHER))
+    assert d.state is State.WAIT_OFFBOARD and d.requests == ()
+    d = sup.step(obs(1.1, mode=Mode.OTHER, in_air=False))
+    assert d.state is State.WAIT_OFFBOARD and d.setpoint is Setpoint.NONE
+    d = sup.step(obs(1.2, mode=Mode.OFFBOARD))
+    assert d.state is State.FLYING
+
+
+def test_own_takeoff_still_engages_by_itself():
+    sup = Supervisor(SupervisorParams(auto_arm_takeoff=True, prestream_s=0.5))
+    ground = dict(mode=Mode.OTHER, armed=False, in_air=False, pos_ned_m=np.zeros(3))
+    sup.step(obs(0.0, **ground))
+    assert sup.step(obs(0.1, **ground)).state is State.WAIT_ARMABLE
+    assert sup.step(obs(0.2, **ground)).state is State.ARMING
+    assert sup.step(obs(0.3, **dict(ground, armed=True))).state is State.TAKEOFF
+    up = dict(mode=Mode.HOLD, pos_ned_m=np.array([0.0, 0.0, -2.0]))
+    assert sup.step(obs(3.0, **up)).state is State.PRESTREAM
+    d = sup.step(obs(3.6, **up))
+    assert d.state is State.ENGAGING and d.requests == (Request.ENGAGE,)
+
+
+def test_link_loss_reengage_from_the_failsafe_mode_is_still_allowed():
+    # configured re-engage: PX4's offboard-loss failsafe leaves the vehicle in POSCTL
+    sup = Supervisor(SupervisorParams(reengage_after_link_loss=True, prestream_s=0.5))
+    sup.step(obs(0.0))
+    sup.step(obs(0.05))
+    assert sup.step(obs(1.0, link_alive=False)).state is State.WAIT_LINK
+    sup.step(obs(5.0, mode=Mode.OTHER))
+    assert sup.step(obs(5.05, mode=Mode.OTHER)).state is State.PRESTREAM
+    assert sup.step(obs(5.6, mode=Mode.OTHER)).state is State.ENGAGING
+    assert sup.step(obs(5.7)).state is State.FLYING
+    assert math.isfinite(sup.step(obs(5.75)).vel_ned_m_s[0])
