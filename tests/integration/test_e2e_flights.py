@@ -199,9 +199,8 @@ def test_px4_flies_forest_a_to_the_goal(tmp_path):
 
 @pytest.mark.slow
 def test_px4_flies_forest_a_with_a_fine_mode_lidar(tmp_path):
-    # 4 OBSTACLE_DISTANCE messages per revolution: the daemon must assemble them; a nearer
-    # goal (11 m) still threads the three trunks on the straight line
-    f = Flight(tmp_path, "px4", goal="11,0,1.5", sim_args=("--lidar-fine",))
+    # 4 OBSTACLE_DISTANCE messages per revolution: the daemon must assemble them
+    f = Flight(tmp_path, "px4", sim_args=("--lidar-fine",))
     s = check_clean_arrival(f, f.wait())
     assert s["min_clearance_m"] is not None and s["min_clearance_m"] > 0.3
     assert not any(k.startswith("scan_") for k in s["rejected"]), s["rejected"]
@@ -212,7 +211,7 @@ def test_csv_flight_log_and_plot(tmp_path):
     cfg = tmp_path / "mission.yaml"
     cfg.write_text((REPO / "configs" / "sim.yaml").read_text().replace(
         "format: jsonl", "format: csv"))
-    f = Flight(tmp_path, "px4", goal="11,0,1.5", config=cfg)  # a short flight is enough
+    f = Flight(tmp_path, "px4", config=cfg)
     check_clean_arrival(f, f.wait())
     (log,) = (tmp_path / "logs").glob("flight-*.csv")
     lines = log.read_text().splitlines()
@@ -268,7 +267,7 @@ def test_pilot_takeover_stops_setpoints_at_once(tmp_path):
 
 @pytest.mark.slow
 def test_lidar_outage_brakes_and_flight_resumes(tmp_path):
-    f = Flight(tmp_path, "px4", goal="12,0,1.5")  # the outage is 3 s into the flight
+    f = Flight(tmp_path, "px4")
     try:
         f.wait_for_state("FLYING", 60.0)
         time.sleep(3.0)
