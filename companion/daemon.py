@@ -462,6 +462,8 @@ class Daemon:
             ap.request_hold()
         elif req is Request.LAND:
             ap.request_land()
+        elif req is Request.CANCEL_MODE:
+            ap.cancel_mode_request()
 
     def tick(self, now_s: float) -> Decision:
         """Read events, plan if due, decide and send one setpoint (or none)."""

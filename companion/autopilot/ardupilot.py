@@ -45,6 +45,11 @@ class ArduPilotAutopilot(Autopilot):
         self._hold_after_s = self._clock() + self.params.ardupilot_brake_s
         return self._mode("BRAKE")
 
+    def cancel_mode_request(self) -> None:
+        """Also forget the pending BRAKE -> hold mode switch."""
+        self._hold_after_s = None
+        super().cancel_mode_request()
+
     def request_land(self) -> PendingCommand:
         self._hold_after_s = None
         self.link.send_velocity_ned((0.0, 0.0, 0.0))

@@ -146,6 +146,10 @@ class Autopilot(ABC):
     def request_takeoff(self, alt_m: float) -> PendingCommand:
         """Take off to alt_m above home (armed, on the ground)."""
 
+    def cancel_mode_request(self) -> None:
+        """The pilot took over: never re-send an unanswered mode request of ours."""
+        self.commands.cancel(mavlink.MAV_CMD_DO_SET_MODE)
+
     def release(self) -> PendingCommand:
         """Leaving offboard control for any reason: stop, then let the autopilot hold."""
         return self.request_hold()

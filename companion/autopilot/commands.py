@@ -20,7 +20,9 @@ from companion.link.mavlink_link import enum_name, mavlink
 
 log = logging.getLogger(__name__)
 
-CommandState = Literal["pending", "accepted", "rejected", "timeout", "superseded", "unsent"]
+CommandState = Literal[
+    "pending", "accepted", "rejected", "timeout", "superseded", "unsent", "cancelled"
+]
 
 
 class CommandLink(Protocol):
@@ -62,6 +64,7 @@ class PendingCommand:
             "timeout": f"no COMMAND_ACK after {self.attempts} attempts",
             "superseded": "superseded by a newer command of the same kind",
             "unsent": "could not be sent (link down or autopilot not yet seen)",
+            "cancelled": "cancelled before an answer (not re-sent)",
         }[self.state]
         return f"{self.label} ({self.name}): {detail}"
 
@@ -128,6 +131,16 @@ class CommandTracker:
                 self._send(pending, now_s)
                 if pending.done:
                     del self._pending[command]
+
+    def cancel(self, command: int) -> PendingCommand | None:
+        """Stop re-sending the pending command with this id (e.g. the pilot took over while
+        our mode request was unanswered); returns it, or None if none was pending."""
+        pending = self._pending.pop(command, None)
+        if pending is not None:
+            pending.state = "cancelled"
+            log.warning("command cancelled label=%s command=%s attempts=%d",
+                        pending.label, pending.name, pending.attempts)
+        return pending
 
     @property
     def busy(self) -> bool:

@@ -85,6 +85,7 @@ class Request(enum.Enum):
     ENGAGE = "engage"  # PX4 OFFBOARD / ArduPilot GUIDED
     HOLD = "hold"
     LAND = "land"
+    CANCEL_MODE = "cancel_mode"  # the pilot took over: never re-send a pending mode request
 
 
 class Setpoint(enum.Enum):
@@ -102,6 +103,10 @@ ENGAGED = frozenset(
 TERMINAL = frozenset(
     {State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENCE, State.DISARMED, State.FAILED}
 )
+# Modes that are ours while we PRESTREAM / ENGAGE: the offboard mode we ask for, the hold we
+# asked for (or PX4's hold after AUTO.TAKEOFF), PX4's AUTO.TAKEOFF itself. Anything else is
+# the pilot's choice.
+_ENGAGE_MODES = frozenset({Mode.OFFBOARD, Mode.HOLD, Mode.TAKEOFF})
 
 
 @dataclass(frozen=True)
@@ -228,6 +233,7 @@ class Supervisor:
         self._requests: list[Request] = []
         self._pilot_waiting = False
         self._has_engaged = False  # once we commanded, never arm or take off again
+        self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
 
     # ------------------------------------------------------------------ helpers
     def _go(self, obs: Observation, to: State, reason: str, **context: object) -> None:
@@ -237,6 +243,8 @@ class Supervisor:
         log.warning("supervisor from=%s to=%s %s", self.state.value, to.value, full)
         self.state = to
         self._has_engaged = self._has_engaged or to in ENGAGED
+        if to not in (State.PRESTREAM, State.ENGAGING):
+            self._engage_modes = _ENGAGE_MODES
         self._entered_s = obs.now_s
         self._last_request_s.clear()
 
@@ -344,7 +352,8 @@ class Supervisor:
                        alt_m=f"{self._alt_m(obs):.2f}")
             return Setpoint.NONE
 
-        if s in ENGAGED and s is not State.PRESTREAM and self._pilot_took_over(obs):
+        if s in ENGAGED and self._pilot_took_over(obs):
+            self._requests.append(Request.CANCEL_MODE)
             if p.reengage_after_pilot:
                 self._go(obs, State.WAIT_DATA, "pilot_takeover", mode=obs.mode.value,
                          reengage="when_offboard")
@@ -357,9 +366,10 @@ class Supervisor:
         return handler(obs)
 
     def _pilot_took_over(self, obs: Observation) -> bool:
-        """True when the mode is not ours while we command (HOLD is ours in HOLDING)."""
-        if self.state is State.ENGAGING:
-            return False
+        """True when the mode is not ours while we command (HOLD is ours in HOLDING; in
+        PRESTREAM / ENGAGING the modes we expect on the way to OFFBOARD)."""
+        if self.state in (State.PRESTREAM, State.ENGAGING):
+            return obs.mode not in self._engage_modes
         if self.state is State.HOLDING:
             return obs.mode not in (Mode.HOLD, Mode.OFFBOARD)
         return obs.mode is not Mode.OFFBOARD
@@ -384,8 +394,10 @@ class Supervisor:
                 self._go(obs, State.FLYING, "already_offboard", **ctx)
                 return self._s_flying(obs)
             if self._has_engaged:
-                # back after a link loss with reengage_after_link_loss: ours to take again
+                # back after a link loss with reengage_after_link_loss: ours to take again,
+                # from whatever mode the autopilot's failsafe chose (PX4 with RC: POSCTL)
                 self._go(obs, State.PRESTREAM, "reengage", mode=obs.mode.value, **ctx)
+                self._engage_modes = _ENGAGE_MODES | {obs.mode}
                 return Setpoint.NONE
             # airborne in a pilot mode and not by our takeoff: never grab it
             self._go(obs, State.WAIT_OFFBOARD, "airborne_not_ours", mode=obs.mode.value, **ctx)
