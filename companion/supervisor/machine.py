@@ -14,7 +14,7 @@ is testable with hand-made observations.
                  take off, whatever auto_arm_takeoff says)
     FLYING <-> GUARD (raw clearance, or the clearance left while braking from the actual
     velocity, below the guard), FLYING -> BRAKING -> HOLDING (stale data or planner fault,
-    resume when healthy), any engaged state -> PILOT (mode taken away), LINK_LOST or DISARMED
+    resume when healthy; GUARD too on stale data), any engaged state -> PILOT (mode taken away), LINK_LOST or DISARMED
     (the vehicle disarmed or landed under us: crash, kill switch); FLYING -> GEOFENCE.
     Terminal states carry an exit reason. Once engaged, the supervisor never arms again.
 """
@@ -268,11 +268,23 @@ class Supervisor:
             and obs.scan_age_s <= self.params.scan_timeout_s
         )
 
-    def _stale_reason(self, obs: Observation) -> str | None:
+    def _stale_data_reason(self, obs: Observation) -> str | None:
         if obs.odometry_age_s > self.params.odometry_timeout_s:
             return "stale_odometry"
         if obs.scan_age_s > self.params.scan_timeout_s:
             return "stale_scan"
+        return None
+
+    def _brake(self, obs: Observation, reason: str) -> Setpoint:
+        self._unhealthy_since_s = obs.now_s
+        self._go(obs, State.BRAKING, reason, odom_age_s=f"{obs.odometry_age_s:.2f}",
+                 scan_age_s=f"{obs.scan_age_s:.2f}")
+        return Setpoint.ZERO
+
+    def _stale_reason(self, obs: Observation) -> str | None:
+        stale = self._stale_data_reason(obs)
+        if stale is not None:
+            return stale
         if obs.planner_fault is not None:
             return "planner_" + obs.planner_fault.split(":")[0].replace(" ", "_")
         if obs.plan_vel_ned_m_s is None:
@@ -526,23 +538,22 @@ class Supervisor:
             return Setpoint.BACKAWAY
         stale = self._stale_reason(obs)
         if stale is not None:
-            self._unhealthy_since_s = obs.now_s
-            self._go(obs, State.BRAKING, stale, odom_age_s=f"{obs.odometry_age_s:.2f}",
-                     scan_age_s=f"{obs.scan_age_s:.2f}")
-            return Setpoint.ZERO
+            return self._brake(obs, stale)
         return Setpoint.PLAN
 
     def _s_guard(self, obs: Observation) -> Setpoint:
         done = self._flight_checks(obs)
         if done is not None:
             return done
+        stale = self._stale_data_reason(obs)
+        if stale is not None:
+            # backing away from a frozen position or an old scan is blind: brake, then hold
+            return self._brake(obs, stale)
         lim = self.params.limits
         release_m = lim.guard_clearance_m + lim.guard_release_m
         if obs.clearance_m >= release_m and self._predicted_clearance_m(obs) >= release_m:
             self._go(obs, State.FLYING, "clearance_ok", clearance_m=f"{obs.clearance_m:.2f}")
             return self._s_flying(obs)
-        if obs.scan_age_s > self.params.scan_timeout_s:
-            return Setpoint.ZERO
         return Setpoint.BACKAWAY
 
     def _s_braking(self, obs: Observation) -> Setpoint:

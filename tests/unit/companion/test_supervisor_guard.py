@@ -195,3 +195,31 @@ def test_never_arms_a_vehicle_that_reports_in_air():
     assert d.state is State.WAIT_ARMABLE or d.state is State.DISARMED
     d = sup.step(obs(0.2, **air_disarmed))
     assert d.state is State.DISARMED and Request.ARM not in d.requests
+
+
+def test_guard_with_stale_odometry_brakes_then_holds_instead_of_backing_away():
+    # near a trunk the odometry freezes: backing away from a frozen position is blind
+    sup = flying(SupervisorParams(hold_after_stale_s=1.0))
+    near = dict(clearance_m=0.3, nearest_hit_ne_m=np.array([1.3, 0.0]))
+    assert sup.step(obs(1.0, **near)).state is State.GUARD
+    d = sup.step(obs(1.05, odometry_age_s=0.6, **near))
+    assert d.state is State.BRAKING and "stale_odometry" in d.transition.reason
+    assert d.setpoint is Setpoint.ZERO and np.all(d.vel_ned_m_s == 0.0)
+    d = sup.step(obs(1.5, odometry_age_s=1.05, **near))
+    assert d.state is State.BRAKING and d.setpoint is Setpoint.ZERO
+    d = sup.step(obs(2.1, odometry_age_s=1.65, **near))
+    assert d.state is State.HOLDING and d.requests == (Request.HOLD,)
+    assert d.setpoint is Setpoint.ZERO
+
+
+def test_guard_with_stale_scan_brakes_then_holds():
+    sup = flying(SupervisorParams(hold_after_stale_s=1.0))
+    near = dict(clearance_m=0.3, nearest_hit_ne_m=np.array([1.3, 0.0]))
+    assert sup.step(obs(1.0, **near)).state is State.GUARD
+    d = sup.step(obs(1.05, scan_age_s=0.7, **near))
+    assert d.state is State.BRAKING and d.setpoint is Setpoint.ZERO
+    d = sup.step(obs(2.1, scan_age_s=1.75, **near))
+    assert d.state is State.HOLDING and d.requests == (Request.HOLD,)
+    # data fresh again, still close: the guard takes over again (via FLYING's checks)
+    d = sup.step(obs(2.5, mode=Mode.HOLD, **near))
+    assert d.state is State.PRESTREAM
