@@ -279,6 +279,10 @@ class Daemon:
             accepted = self.perception.add_scan(scan, pose.pos_ned_m, pose.yaw_rad)
         if not accepted:
             return
+        if np.isnan(scan.ranges_m).all():
+            # every beam unknown (UINT16_MAX sectors): a blind sensor, not a fresh view
+            self._count("scan_blind")
+            return
         self._scan_age_ref_s = scan.time_s
         if not np.isfinite(scan.ranges_m).any():
             return
@@ -644,7 +648,8 @@ class Daemon:
         }
 
     def rejected_counts(self) -> dict[str, int]:
-        """Malformed or untrusted input, by reason (link counters + perception + ours).
+        """Malformed, untrusted or unusable input, by reason (link counters + perception +
+        ours: scans without a pose, blind scans with every beam unknown).
 
         Messages that arrived before the autopilot was identified are not counted here: they
         are ordinary traffic, reported as the summary's ``before_autopilot``."""
@@ -654,5 +659,6 @@ class Daemon:
                 out[key] = int(n)
         for key, n in self.perception.rejected_counts.items():
             out[f"scan_{key}"] = n
-        out.update({k: v for k, v in self.counters.items() if k == "scan_without_pose"})
+        out.update({k: v for k, v in self.counters.items()
+                    if k in ("scan_without_pose", "scan_blind")})
         return out
