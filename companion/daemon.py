@@ -442,11 +442,11 @@ class Daemon:
         for event in self._early_events.values():
             self.autopilot.observe(event)
         self._early_events.clear()
-        sp = self.supervisor.params
         # a little beyond the autopilot's minimum, so the first OFFBOARD request is accepted
-        prestream_s = self.autopilot.needs_prestream_s * self.params.control.prestream_factor
-        self.supervisor.params = replace(sp, prestream_s=prestream_s)
-        log.warning("autopilot adapter kind=%s prestream_s=%.1f", kind, prestream_s)
+        need_s = self.autopilot.needs_prestream_s * self.params.control.prestream_factor
+        self.supervisor.use_autopilot(prestream_s=need_s)
+        log.warning("autopilot adapter kind=%s prestream_s=%.2f", kind,
+                    self.supervisor.prestream_s)
 
     def _request(self, req: Request) -> None:
         """One supervisor request, in the adapter's dialect (non-blocking)."""

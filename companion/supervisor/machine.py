@@ -14,8 +14,9 @@ is testable with hand-made observations.
                  take off, whatever auto_arm_takeoff says)
     FLYING <-> GUARD (raw clearance, or the clearance left while braking from the actual
     velocity, below the guard), FLYING -> BRAKING -> HOLDING (stale data or planner fault,
-    resume when healthy; GUARD too on stale data), any engaged state -> PILOT (mode taken away), LINK_LOST or DISARMED
-    (the vehicle disarmed or landed under us: crash, kill switch); FLYING -> GEOFENCE.
+    resume when healthy; GUARD too on stale data), any engaged state -> PILOT (mode taken
+    away), LINK_LOST or DISARMED (the vehicle disarmed or landed under us: crash, kill
+    switch); FLYING -> GEOFENCE.
     Terminal states carry an exit reason. Once engaged, the supervisor never arms again.
 """
 
@@ -131,7 +132,8 @@ class SupervisorParams:
     )
     prestream_s: float = bounded(
         1.0, lo=0.0, hi=10.0,
-        doc="setpoints streamed before the mode request (raised to the autopilot's need)",
+        doc="setpoints streamed before the mode request (at least the autopilot's need x "
+        "control.prestream_factor)",
     )
     request_retry_s: float = bounded(
         1.0, lo=0.0, hi=30.0, lo_open=True,
@@ -234,6 +236,14 @@ class Supervisor:
         self._pilot_waiting = False
         self._has_engaged = False  # once we commanded, never arm or take off again
         self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
+        self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
+
+    def use_autopilot(self, prestream_s: float) -> None:
+        """Wire in what the autopilot needs, once its kind is known (params stay as configured):
+        pre-stream at least prestream_s."""
+        self.prestream_s = max(self.params.prestream_s, float(prestream_s))
+        log.warning("supervisor autopilot needs prestream_s=%.2f (configured %.2f)",
+                    self.prestream_s, self.params.prestream_s)
 
     # ------------------------------------------------------------------ helpers
     def _go(self, obs: Observation, to: State, reason: str, **context: object) -> None:
@@ -491,7 +501,7 @@ class Supervisor:
         if obs.mode is Mode.OFFBOARD:
             self._go(obs, State.FLYING, "offboard_already")
             return Setpoint.ZERO
-        if self._in_state_s(obs) >= self.params.prestream_s:
+        if self._in_state_s(obs) >= self.prestream_s:
             self._go(obs, State.ENGAGING, "prestream_done")
             self._request(obs, Request.ENGAGE)
         return Setpoint.ZERO

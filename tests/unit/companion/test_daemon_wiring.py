@@ -1,0 +1,44 @@
+"""What the daemon wires in once the autopilot's kind is known: the configured parameters stay
+as they are, the supervisor uses at least what the autopilot needs (FakeLink, injected time)."""
+
+import numpy as np
+import pytest
+
+from companion.autopilot import make_autopilot
+from companion.config.mission import ControlParams
+from companion.daemon import Daemon, DaemonParams
+from companion.link import events as ev
+from companion.link.fake import FakeLink
+from companion.perception import Perception
+from companion.planner import PlannerConfig, make_planner
+from companion.supervisor import Supervisor, SupervisorParams
+
+
+def wired(kind: str, params: SupervisorParams, factor: float = 1.3) -> Daemon:
+    t = {"now": 10.0}
+    link = FakeLink(kind, clock=lambda: t["now"])
+    planner = make_planner(PlannerConfig(kind="scp").with_changes(
+        mppi={"num_samples": 10}, dynamics={"horizon_steps": 20}), np.random.default_rng(0))
+    daemon = Daemon(link, lambda k: make_autopilot(link, k, clock=lambda: t["now"]), planner,
+                    Perception(), Supervisor(params), np.array([5.0, 0.0, -1.5]),
+                    DaemonParams(control=ControlParams(prestream_factor=factor),
+                                 planner_thread=False), clock=lambda: t["now"])
+    link.inject(ev.LinkStatus(t["now"], True, "heartbeat"))
+    daemon.tick(t["now"])
+    assert daemon.autopilot is not None
+    return daemon
+
+
+def test_longer_configured_prestream_is_kept():
+    d = wired("px4", SupervisorParams(prestream_s=3.0))
+    assert d.supervisor.params.prestream_s == 3.0
+    assert d.supervisor.prestream_s == 3.0
+
+
+def test_prestream_raised_to_the_autopilot_need_without_touching_params():
+    p = SupervisorParams(prestream_s=0.2)
+    d = wired("px4", p, factor=1.3)
+    assert d.supervisor.params is p
+    assert d.supervisor.prestream_s == pytest.approx(1.5 * 1.3)
+    d = wired("ardupilot", SupervisorParams(prestream_s=0.2))
+    assert d.supervisor.prestream_s == pytest.approx(0.2)
