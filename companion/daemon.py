@@ -39,6 +39,7 @@ from companion.planner.types import PlannerState, PlanResult
 from companion.state import VehicleStateTracker
 from companion.supervisor import (
     TERMINAL,
+    ZERO_AFTER_LINK_LOSS_S,
     Decision,
     Mode,
     Observation,
@@ -444,9 +445,10 @@ class Daemon:
         self._early_events.clear()
         # a little beyond the autopilot's minimum, so the first OFFBOARD request is accepted
         need_s = self.autopilot.needs_prestream_s * self.params.control.prestream_factor
-        self.supervisor.use_autopilot(prestream_s=need_s)
-        log.warning("autopilot adapter kind=%s prestream_s=%.2f", kind,
-                    self.supervisor.prestream_s)
+        self.supervisor.use_autopilot(prestream_s=need_s,
+                                      link_loss_coast_s=self.autopilot.link_loss_coast_s)
+        log.warning("autopilot adapter kind=%s prestream_s=%.2f link_loss_coast_s=%.2f", kind,
+                    self.supervisor.prestream_s, self.supervisor.limits.link_loss_coast_s)
 
     def _request(self, req: Request) -> None:
         """One supervisor request, in the adapter's dialect (non-blocking)."""
@@ -592,6 +594,8 @@ class Daemon:
         self._released = True
         state = self.supervisor.state
         ap = self.autopilot
+        if ap is not None and state is State.LINK_LOST:
+            self._zero_after_link_loss(ap)
         if ap is None or state is State.PILOT or not self.link.connected:
             log.warning("exit without release reason=%s state=%s", reason, state.value)
             return
@@ -622,6 +626,17 @@ class Daemon:
         if self.flightlog is not None:
             self.flightlog.write("state", self.clock(), from_state=state.value, to_state="EXIT",
                                  reason=f"reason={reason} mode={self.state.mode_name}")
+
+    def _zero_after_link_loss(self, ap: Autopilot) -> None:
+        """Zero velocity at setpoint rate for ZERO_AFTER_LINK_LOSS_S (counted, not timed):
+        harmless if the link is down, and it ends the coast if the autopilot still hears us."""
+        period_s = 1.0 / self.params.rates.setpoint_hz
+        for _ in range(max(1, math.ceil(ZERO_AFTER_LINK_LOSS_S / period_s))):
+            ap.send_velocity(np.zeros(3), None)
+            self.setpoints_sent += 1
+            for event in self.link.poll(period_s):
+                self.handle_event(event)
+        log.warning("link lost: sent zero velocity for %.1f s", ZERO_AFTER_LINK_LOSS_S)
 
     def summary(self, reason: str) -> dict[str, Any]:
         """The one-line JSON summary of the flight."""

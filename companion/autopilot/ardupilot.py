@@ -21,6 +21,7 @@ class ArduPilotAutopilot(Autopilot):
     kind = "ardupilot"
     setpoint_max_gap_s = 1.0
     arm_in_offboard_mode = True
+    link_loss_coast_s = 3.3  # GUIDED flies the last velocity for 3 s (GUID_TIMEOUT) + lag
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

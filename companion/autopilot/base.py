@@ -47,12 +47,15 @@ class Autopilot(ABC):
     setpoint_max_gap_s: setpoints must follow each other at least this often;
     arm_in_offboard_mode: switch to the offboard mode before arming and taking off
     (ArduPilot takes off in GUIDED; PX4 takes off in AUTO.TAKEOFF and switches after);
+    link_loss_coast_s: if our setpoints stop, the vehicle keeps flying the last one about this
+    long before the autopilot's own failsafe brakes (its timeout plus the velocity lag);
     needs_prestream_s (property): stream setpoints this long before request_offboard().
     """
 
     kind: ClassVar[str]
     setpoint_max_gap_s: ClassVar[float]
     arm_in_offboard_mode: ClassVar[bool]
+    link_loss_coast_s: ClassVar[float]
 
     def __init__(
         self,

@@ -20,6 +20,7 @@ class Px4Autopilot(Autopilot):
     kind = "px4"
     setpoint_max_gap_s = 0.2
     arm_in_offboard_mode = False
+    link_loss_coast_s = 1.3  # COM_OF_LOSS_T (default 1 s) + velocity lag
 
     @property
     def needs_prestream_s(self) -> float:

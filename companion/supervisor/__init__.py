@@ -15,6 +15,7 @@ from companion.supervisor.limits import (
 from companion.supervisor.machine import (
     ENGAGED,
     TERMINAL,
+    ZERO_AFTER_LINK_LOSS_S,
     Decision,
     Mode,
     Observation,
@@ -30,6 +31,7 @@ from companion.supervisor.watchdog import SystemdNotifier
 __all__ = [
     "ENGAGED",
     "TERMINAL",
+    "ZERO_AFTER_LINK_LOSS_S",
     "Decision",
     "LimitParams",
     "Mode",

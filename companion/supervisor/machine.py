@@ -25,7 +25,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -108,6 +108,10 @@ TERMINAL = frozenset(
 # asked for (or PX4's hold after AUTO.TAKEOFF), PX4's AUTO.TAKEOFF itself. Anything else is
 # the pilot's choice.
 _ENGAGE_MODES = frozenset({Mode.OFFBOARD, Mode.HOLD, Mode.TAKEOFF})
+# After losing the link while engaged, zero velocity goes out this long anyway: harmless if
+# the link is really down, and it stops the coast if the autopilot still hears us (ArduPilot
+# GUIDED flies the last velocity for 3 s).
+ZERO_AFTER_LINK_LOSS_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -237,13 +241,25 @@ class Supervisor:
         self._has_engaged = False  # once we commanded, never arm or take off again
         self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
+        self.limits = params.limits  # in effect: link_loss_coast_s at least the autopilot's
+        self._link_lost_s: float | None = None
 
-    def use_autopilot(self, prestream_s: float) -> None:
+    def use_autopilot(self, prestream_s: float, link_loss_coast_s: float = 0.0) -> None:
         """Wire in what the autopilot needs, once its kind is known (params stay as configured):
-        pre-stream at least prestream_s."""
+        pre-stream at least prestream_s; assume a link loss coasts at least link_loss_coast_s."""
         self.prestream_s = max(self.params.prestream_s, float(prestream_s))
-        log.warning("supervisor autopilot needs prestream_s=%.2f (configured %.2f)",
-                    self.prestream_s, self.params.prestream_s)
+        lim = self.params.limits
+        self.limits = replace(lim, link_loss_coast_s=max(lim.link_loss_coast_s,
+                                                         float(link_loss_coast_s)))
+        log.warning("supervisor autopilot needs prestream_s=%.2f link_loss_coast_s=%.2f "
+                    "(configured %.2f, %.2f)", self.prestream_s, self.limits.link_loss_coast_s,
+                    self.params.prestream_s, lim.link_loss_coast_s)
+
+    def _zero_after_link_loss(self, obs: Observation) -> Setpoint:
+        if self._link_lost_s is not None and obs.now_s - self._link_lost_s < \
+                ZERO_AFTER_LINK_LOSS_S:
+            return Setpoint.ZERO
+        return Setpoint.NONE
 
     # ------------------------------------------------------------------ helpers
     def _go(self, obs: Observation, to: State, reason: str, **context: object) -> None:
@@ -310,7 +326,7 @@ class Supervisor:
         if obs.pos_ned_m is None:
             return math.inf
         return predicted_clearance_m(obs.pos_ned_m, obs.vel_ned_m_s, obs.hits_ne_m,
-                                     self.params.limits)
+                                     self.limits)
 
     def _alt_m(self, obs: Observation) -> float:
         return -float(obs.pos_ned_m[2]) if obs.pos_ned_m is not None else 0.0
@@ -335,7 +351,7 @@ class Supervisor:
         )
 
     def _velocity(self, obs: Observation, setpoint: Setpoint) -> np.ndarray | None:
-        lim = self.params.limits
+        lim = self.limits
         if setpoint is Setpoint.NONE:
             return None
         if setpoint is Setpoint.ZERO:
@@ -359,13 +375,14 @@ class Supervisor:
 
         if not obs.link_alive:
             if s in ENGAGED:
+                self._link_lost_s = obs.now_s
                 if p.reengage_after_link_loss:
                     self._go(obs, State.WAIT_LINK, "link_lost", reengage="yes", was=s.value)
                 else:
                     self._fail(obs, State.LINK_LOST, "link_lost", was=s.value)
             elif s is not State.WAIT_LINK:
                 self._go(obs, State.WAIT_LINK, "link_lost", was=s.value)
-            return Setpoint.NONE
+            return self._zero_after_link_loss(obs)
 
         if s in ENGAGED and (not obs.armed or not obs.in_air):
             # crashed, killed or landed under us: nothing left to fly, never re-arm
@@ -518,7 +535,7 @@ class Supervisor:
 
     def _flight_checks(self, obs: Observation) -> Setpoint | None:
         """Arrival, geofence, guard and health checks shared by the flying states."""
-        lim = self.params.limits
+        lim = self.limits
         dist = self._goal_distance_m(obs)
         if dist <= self.params.arrive_radius_m:
             self.exit_reason = "reached"
@@ -536,7 +553,7 @@ class Supervisor:
         done = self._flight_checks(obs)
         if done is not None:
             return done
-        lim = self.params.limits
+        lim = self.limits
         if obs.clearance_m < lim.guard_clearance_m:
             self._go(obs, State.GUARD, "clearance", clearance_m=f"{obs.clearance_m:.2f}",
                      guard_m=lim.guard_clearance_m)
@@ -559,7 +576,7 @@ class Supervisor:
         if stale is not None:
             # backing away from a frozen position or an old scan is blind: brake, then hold
             return self._brake(obs, stale)
-        lim = self.params.limits
+        lim = self.limits
         release_m = lim.guard_clearance_m + lim.guard_release_m
         if obs.clearance_m >= release_m and self._predicted_clearance_m(obs) >= release_m:
             self._go(obs, State.FLYING, "clearance_ok", clearance_m=f"{obs.clearance_m:.2f}")
@@ -595,7 +612,10 @@ class Supervisor:
         return Setpoint.ZERO
 
     def _terminal(self, obs: Observation) -> Setpoint:
-        """Arrived / geofence: zero velocity while still ours (the daemon then releases)."""
+        """Arrived / geofence: zero velocity while still ours (the daemon then releases);
+        link lost: zero velocity for ZERO_AFTER_LINK_LOSS_S anyway."""
+        if self.state is State.LINK_LOST:
+            return self._zero_after_link_loss(obs)
         if (
             self.state in (State.ARRIVED, State.GEOFENCE)
             and obs.link_alive

@@ -11,7 +11,7 @@ from companion.link import events as ev
 from companion.link.fake import FakeLink
 from companion.perception import Perception
 from companion.planner import PlannerConfig, make_planner
-from companion.supervisor import Supervisor, SupervisorParams
+from companion.supervisor import State, Supervisor, SupervisorParams
 
 
 def wired(kind: str, params: SupervisorParams, factor: float = 1.3) -> Daemon:
@@ -42,3 +42,30 @@ def test_prestream_raised_to_the_autopilot_need_without_touching_params():
     assert d.supervisor.prestream_s == pytest.approx(1.5 * 1.3)
     d = wired("ardupilot", SupervisorParams(prestream_s=0.2))
     assert d.supervisor.prestream_s == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize(("kind", "coast_s"), [("px4", 1.3), ("ardupilot", 3.3)])
+def test_link_loss_coast_comes_from_the_adapter(kind, coast_s):
+    p = SupervisorParams()
+    d = wired(kind, p)
+    assert d.supervisor.limits.link_loss_coast_s == pytest.approx(coast_s)
+    assert d.supervisor.params.limits.link_loss_coast_s == p.limits.link_loss_coast_s
+
+
+def test_link_lost_shutdown_sends_zero_velocity_anyway():
+    d = wired("ardupilot", SupervisorParams())
+    link = d.link
+    now = 10.05
+    link.inject(ev.VehicleStatus(now, 1, 1, "ardupilotmega", 2, True, 1 | 128, 4, "GUIDED",
+                                 True, 4),
+                ev.LandedStateChanged(now, "in_air"),
+                ev.Odometry(now, (0.0, 0.0, -1.5), (1.0, 0.0, 0.0), 0.0, "odometry"))
+    d.supervisor.step(d.observe(now))  # -> WAIT_DATA
+    d.supervisor.state = State.FLYING  # engaged (the flight itself is tested elsewhere)
+    link.inject(ev.LinkStatus(now, False, "heartbeat timeout"))
+    dec = d.tick(now + 0.05)
+    assert dec.state is State.LINK_LOST and dec.done
+    n = len(link.velocities())
+    d.shutdown("link_lost", release_wait_s=0.0)
+    zeros = link.velocities()[n:]
+    assert len(zeros) >= 5 and all(z.fields["vel_ned_m_s"] == (0.0, 0.0, 0.0) for z in zeros)

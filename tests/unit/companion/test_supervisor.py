@@ -206,7 +206,8 @@ def test_expired_plan_brakes():
 def test_link_loss_while_flying_is_terminal_by_default():
     sup = flying()
     d = sup.step(obs(1.0, link_alive=False))
-    assert d.state is State.LINK_LOST and d.done and d.setpoint is Setpoint.NONE
+    # zero velocity anyway: ends ArduPilot's 3 s coast if the autopilot still hears us
+    assert d.state is State.LINK_LOST and d.done and d.setpoint is Setpoint.ZERO
     d = sup.step(obs(2.0))
     assert d.state is State.LINK_LOST and d.setpoint is Setpoint.NONE
 

@@ -82,3 +82,40 @@ def test_link_loss_reengage_from_the_failsafe_mode_is_still_allowed():
     assert sup.step(obs(5.6, mode=Mode.OTHER)).state is State.ENGAGING
     assert sup.step(obs(5.7)).state is State.FLYING
     assert math.isfinite(sup.step(obs(5.75)).vel_ned_m_s[0])
+
+
+def test_link_loss_sends_zero_velocity_for_a_moment_then_nothing():
+    for reengage in (False, True):
+        sup = Supervisor(SupervisorParams(reengage_after_link_loss=reengage))
+        sup.step(obs(0.0))
+        sup.step(obs(0.05))
+        for t in (1.0, 1.2, 1.45):
+            d = sup.step(obs(t, link_alive=False))
+            assert d.setpoint is Setpoint.ZERO and np.all(d.vel_ned_m_s == 0.0), (reengage, t)
+        d = sup.step(obs(1.55, link_alive=False))
+        assert d.setpoint is Setpoint.NONE
+    # never streams when the link was lost before we engaged
+    sup = Supervisor(SupervisorParams())
+    sup.step(obs(0.0, mode=Mode.OTHER))
+    assert sup.step(obs(0.1, link_alive=False)).setpoint is Setpoint.NONE
+
+
+def test_approach_limit_uses_the_autopilot_coast_time():
+    hit = np.array([3.0, 0.0])
+    o = dict(pos_ned_m=np.array([1.0, 0.0, -1.5]), plan_vel_ned_m_s=np.array([1.5, 0.0, 0.0]),
+             hits_ne_m=hit[None], nearest_hit_ne_m=hit, clearance_m=2.0)
+    speeds = {}
+    for coast_s in (1.3, 3.3):
+        sup = Supervisor(SupervisorParams())
+        sup.use_autopilot(prestream_s=0.0, link_loss_coast_s=coast_s)
+        assert sup.params.limits.link_loss_coast_s == 1.3  # configured value untouched
+        sup.step(obs(0.0, **o))
+        d = sup.step(obs(0.05, **o))
+        assert d.setpoint is Setpoint.PLAN
+        speeds[coast_s] = float(d.vel_ned_m_s[0])
+        # coasting that long, then braking at link_loss_decel_m_s2, stops before the margin
+        lim = sup.limits
+        v = speeds[coast_s]
+        travel = v * coast_s + v * v / (2 * lim.link_loss_decel_m_s2)
+        assert travel <= 2.0 - lim.link_loss_margin_m + 1e-9
+    assert speeds[3.3] < 0.8 * speeds[1.3]
