@@ -69,7 +69,12 @@ EXIT_CODES: dict[str, int] = {
     "interrupted": 8,
     "disarmed": 9,
     "landed": 10,
+    "planner_hung": 11,
 }
+
+# A planner step still running after this many planner_step_max_s is hung: the watchdog is
+# no longer fed and the daemon leaves (exit 11) so systemd restarts it (DESIGN.md section 4).
+PLANNER_HUNG_STEPS = 10
 
 
 def exit_code(reason: str | None) -> int:
@@ -100,6 +105,7 @@ def classify_mode(status: ev.VehicleStatus | None) -> Mode:
 class Planner(Protocol):
     def plan(self, state: PlannerState, goal_ned_m: np.ndarray, distances: Any) -> PlanResult: ...
     def shift(self, elapsed_s: float) -> None: ...
+    def reset(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -197,6 +203,8 @@ class Daemon:
         self._plan_stamp_s = 0.0
         self._next_plan_s = -math.inf
         self._planner_fault: str | None = None
+        self.planner_hung = False  # a step has run PLANNER_HUNG_STEPS x planner_step_max_s
+        self._warm_stamp_s: float | None = None  # stamp of the plan() the warm start holds
         self._scan_age_ref_s: float | None = None
         self._recent_hits: deque[tuple[float, np.ndarray]] = deque()  # (time, (P, 2) hits NE)
         self._last_status_s = -math.inf
@@ -316,8 +324,9 @@ class Daemon:
             distances = ScanDistanceField.from_points(
                 points, np.asarray(state.pos_ned_m[:2], dtype=np.float64),
                 half_width_m=pp.grid_half_size_m, resolution_m=pp.grid_resolution_m)
-            if self._plan is not None:
-                self.planner.shift(max(0.0, stamp_s - self._plan_stamp_s))
+            if self._warm_stamp_s is not None:
+                self.planner.shift(max(0.0, stamp_s - self._warm_stamp_s))
+            self._warm_stamp_s = stamp_s
             plan = self.planner.plan(state, self.goal_ned_m, distances)
         except Exception as exc:  # any planner failure goes to the supervisor, never up
             return None, time.perf_counter() - started, f"exception: {type(exc).__name__}: {exc}"
@@ -339,6 +348,11 @@ class Daemon:
                 self._planner_fault = "overrun"
                 log.warning("planner overrun running_s=%.3f max_s=%.3f",
                             now_s - job.started_s, p.rates.planner_step_max_s)
+            if (job.result is None and not self.planner_hung and
+                    now_s - job.started_s > PLANNER_HUNG_STEPS * p.rates.planner_step_max_s):
+                self.planner_hung = True
+                log.error("planner hung running_s=%.1f: watchdog no longer fed, leaving",
+                          now_s - job.started_s)
         if not want_plan or self._job is not None or now_s < self._next_plan_s:
             return
         inp = self._planner_input(now_s)
@@ -364,6 +378,10 @@ class Daemon:
                 log.warning("planner fault=%s step_s=%.3f", fault, step_s)
             self._planner_fault = fault
             self._count("planner_" + fault.split(":")[0].replace(" ", "_"))
+            # the discarded step already advanced (or spoilt: non-finite) the warm start:
+            # start afresh, with nothing to shift next time
+            self.planner.reset()
+            self._warm_stamp_s = None
             return
         self._planner_fault = None
         self._plan = plan
@@ -483,7 +501,8 @@ class Daemon:
         decision = self.supervisor.step(obs)
         self.decision = decision
         self._act(decision, obs, now_s)
-        self.notifier.watchdog(now_s)
+        if not self.planner_hung:
+            self.notifier.watchdog(now_s)
         self._status_line(decision, obs, now_s)
         return decision
 
@@ -569,6 +588,9 @@ class Daemon:
                 next_tick = max(next_tick + period, now + 0.2 * period)
                 if d.done:
                     reason = d.exit_reason or "error"
+                    break
+                if self.planner_hung:
+                    reason = "planner_hung"
                     break
             else:
                 for event in self.link.poll(min(next_tick - now, period)):

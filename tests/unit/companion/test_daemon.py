@@ -192,6 +192,9 @@ class ExplodingPlanner:
     def shift(self, elapsed_s):
         self.inner.shift(elapsed_s)
 
+    def reset(self):
+        self.inner.reset()
+
     def plan(self, state, goal, field):
         self.calls += 1
         res = self.inner.plan(state, goal, field)
