@@ -70,18 +70,20 @@ class PointMemory:
         bearings_ned_rad: np.ndarray,
         ranges_m: np.ndarray,
         margin_m: float,
+        range_max_m: float = math.inf,
     ) -> int:
         """Forget points that a scan from origin_ne_m (2,) saw through; returns how many.
 
         bearings_ned_rad, ranges_m: (N,) the scan's beams (from north, clockwise); nan beams
-        clear nothing, inf beams clear up to their full length. A point is seen through when
-        a beam passes within voxel_m / 2 of it and ends more than margin_m beyond it.
+        clear nothing, inf beams (no return) clear up to range_max_m only: the sensor says
+        nothing about what lies beyond its range. A point is seen through when a beam passes
+        within voxel_m / 2 of it and ends more than margin_m beyond it.
         """
         valid = ~np.isnan(ranges_m)
         if len(self) == 0 or not np.any(valid):
             return 0
         beam_b = _wrap_rad(np.asarray(bearings_ned_rad, dtype=np.float64)[valid])  # (V,)
-        beam_r = np.asarray(ranges_m, dtype=np.float64)[valid]  # (V,)
+        beam_r = np.minimum(np.asarray(ranges_m, dtype=np.float64)[valid], range_max_m)  # (V,)
         order = np.argsort(beam_b)
         beam_b, beam_r = beam_b[order], beam_r[order]
         rel = self._points_ne_m - np.asarray(origin_ne_m, dtype=np.float64)  # (M, 2)

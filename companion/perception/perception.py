@@ -148,6 +148,7 @@ class Perception:
             scan_bearings_ned_rad(scan, yaw),
             scan.ranges_m,
             self.params.see_through_margin_m,
+            scan.range_max_m,
         )
         points = scan_to_points_ne(
             scan, pos, yaw, self.params.shadow_depth_m, self.params.grid_resolution_m
