@@ -444,6 +444,8 @@ class Daemon:
             pos_ned_m=pos,
             vel_ned_m_s=None if odom is None else np.asarray(odom.vel_ned_m_s),
             home_ned_m=self.home_ned_m,
+            autopilot_home_ned_m=(None if self.autopilot is None or self.autopilot.home is None
+                                  else self.autopilot.home.pos_ned_m),
             goal_ned_m=self.goal_ned_m,
             plan_vel_ned_m_s=plan_vel,
             planner_fault=self._planner_fault,

@@ -20,9 +20,13 @@ class LimitParams:
     vertical_speed_max_m_s: float = bounded(
         1.0, lo=0.0, hi=10.0, lo_open=True, doc="hard clamp on vertical setpoint speed"
     )
-    alt_min_m: float = bounded(0.5, lo=0.0, hi=500.0, doc="lowest altitude above home")
+    alt_min_m: float = bounded(
+        0.5, lo=0.0, hi=500.0,
+        doc="lowest altitude above the autopilot's home (HOME_POSITION; the local origin "
+        "until it is known)",
+    )
     alt_max_m: float = bounded(
-        10.0, lo=0.0, hi=500.0, lo_open=True, doc="highest altitude above home"
+        10.0, lo=0.0, hi=500.0, lo_open=True, doc="highest altitude above the same home"
     )
     alt_gain_1_s: float = bounded(
         1.0, lo=0.0, hi=10.0, lo_open=True,
@@ -78,11 +82,14 @@ class LimitParams:
 
 
 def clamp_velocity(
-    vel_ned_m_s: np.ndarray, pos_ned_m: np.ndarray, lim: LimitParams
+    vel_ned_m_s: np.ndarray, pos_ned_m: np.ndarray, lim: LimitParams,
+    home_ned_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Clamp horizontal and vertical speed; never climb above / sink below the altitude band.
 
-    vel_ned_m_s: (3,), pos_ned_m: (3,) -> (3,). Non-finite input gives zero velocity.
+    The band is altitude above home (home_ned_m (3,): the autopilot's HOME_POSITION), or
+    above the local origin while home is unknown. vel_ned_m_s: (3,), pos_ned_m: (3,) -> (3,).
+    Non-finite input gives zero velocity.
     """
     vel = np.asarray(vel_ned_m_s, dtype=float).copy()
     if not np.all(np.isfinite(vel)):
@@ -90,7 +97,7 @@ def clamp_velocity(
     horiz = float(np.hypot(vel[0], vel[1]))
     if horiz > lim.speed_max_m_s:
         vel[:2] *= lim.speed_max_m_s / horiz
-    alt_m = -float(pos_ned_m[2])
+    alt_m = altitude_m(pos_ned_m, home_ned_m)
     if alt_m >= lim.alt_max_m:
         # down is +z: allow only descending, and pull back inside the band
         vel[2] = max(vel[2], lim.alt_gain_1_s * (alt_m - lim.alt_max_m))
@@ -100,8 +107,15 @@ def clamp_velocity(
     return vel
 
 
+def altitude_m(pos_ned_m: np.ndarray, home_ned_m: np.ndarray | None = None) -> float:
+    """Altitude above home (3,), or above the local origin when home is None."""
+    home_z = 0.0 if home_ned_m is None else float(home_ned_m[2])
+    return -(float(pos_ned_m[2]) - home_z)
+
+
 def backaway_velocity(
-    pos_ned_m: np.ndarray, nearest_hit_ne_m: np.ndarray | None, lim: LimitParams
+    pos_ned_m: np.ndarray, nearest_hit_ne_m: np.ndarray | None, lim: LimitParams,
+    home_ned_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Horizontal velocity straight away from the nearest raw hit at guard speed; (3,).
 
@@ -115,7 +129,7 @@ def backaway_velocity(
     if not math.isfinite(norm) or norm < 1e-6:
         return vel
     vel[:2] = away / norm * lim.guard_speed_m_s
-    return clamp_velocity(vel, pos_ned_m, lim)
+    return clamp_velocity(vel, pos_ned_m, lim, home_ned_m)
 
 
 def stop_speed_m_s(

@@ -33,6 +33,7 @@ import numpy as np
 from companion.config.fields import bounded, check_fields, documented
 from companion.supervisor.limits import (
     LimitParams,
+    altitude_m,
     backaway_velocity,
     clamp_velocity,
     limit_approach,
@@ -187,7 +188,8 @@ class Observation:
     in_air: bool = False
     pos_ned_m: np.ndarray | None = None  # (3,)
     vel_ned_m_s: np.ndarray | None = None  # (3,) the vehicle's actual velocity (odometry)
-    home_ned_m: np.ndarray | None = None  # (3,) where the mission started
+    home_ned_m: np.ndarray | None = None  # (3,) where the mission started (geofence centre)
+    autopilot_home_ned_m: np.ndarray | None = None  # (3,) HOME_POSITION: altitudes are above it
     goal_ned_m: np.ndarray | None = None  # (3,)
     plan_vel_ned_m_s: np.ndarray | None = None  # (3,) the plan sampled now, None if none valid
     planner_fault: str | None = None  # "overrun" / "exception: ..." / "non-finite" / None
@@ -329,7 +331,9 @@ class Supervisor:
                                      self.limits)
 
     def _alt_m(self, obs: Observation) -> float:
-        return -float(obs.pos_ned_m[2]) if obs.pos_ned_m is not None else 0.0
+        if obs.pos_ned_m is None:
+            return 0.0
+        return altitude_m(obs.pos_ned_m, obs.autopilot_home_ned_m)
 
     # ------------------------------------------------------------------ step
     def step(self, obs: Observation) -> Decision:
@@ -358,12 +362,13 @@ class Supervisor:
             return _ZERO.copy()
         assert obs.pos_ned_m is not None
         if setpoint is Setpoint.BACKAWAY:
-            vel = backaway_velocity(obs.pos_ned_m, obs.nearest_hit_ne_m, lim)
+            vel = backaway_velocity(obs.pos_ned_m, obs.nearest_hit_ne_m, lim,
+                                    obs.autopilot_home_ned_m)
         else:
             assert obs.plan_vel_ned_m_s is not None
             vel = obs.plan_vel_ned_m_s
         vel = clamp_velocity(limit_approach(vel, obs.pos_ned_m, obs.hits_ne_m, lim),
-                             obs.pos_ned_m, lim)
+                             obs.pos_ned_m, lim, obs.autopilot_home_ned_m)
         return limit_sweep(vel, obs.pos_ned_m, obs.hits_ne_m, lim)
 
     def _advance(self, obs: Observation) -> Setpoint:

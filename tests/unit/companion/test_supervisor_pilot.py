@@ -119,3 +119,19 @@ def test_approach_limit_uses_the_autopilot_coast_time():
         travel = v * coast_s + v * v / (2 * lim.link_loss_decel_m_s2)
         assert travel <= 2.0 - lim.link_loss_margin_m + 1e-9
     assert speeds[3.3] < 0.8 * speeds[1.3]
+
+
+def test_altitude_band_is_above_home_not_the_local_origin():
+    # the autopilot's home 3 m below the local origin (EKF origin elsewhere)
+    home = np.array([0.0, 0.0, 3.0])
+    sup = Supervisor(SupervisorParams())
+    o = dict(autopilot_home_ned_m=home, pos_ned_m=np.array([1.0, 0.0, 2.8]),  # 0.2 m above home
+             plan_vel_ned_m_s=np.array([1.0, 0.0, 0.5]))  # descending
+    sup.step(obs(0.0, **o))
+    d = sup.step(obs(0.05, **o))
+    assert d.setpoint is Setpoint.PLAN
+    assert d.vel_ned_m_s[2] < 0.0  # below alt_min_m above home: must climb
+    o = dict(o, pos_ned_m=np.array([1.0, 0.0, -7.5]),  # 10.5 m above home
+             plan_vel_ned_m_s=np.array([1.0, 0.0, -0.5]))
+    d = sup.step(obs(0.1, **o))
+    assert d.vel_ned_m_s[2] > 0.0  # above alt_max_m above home: must descend
