@@ -37,7 +37,9 @@ class LimitParams:
         doc="horizontal distance from where the mission started: beyond it, hold",
     )
     guard_clearance_m: float = bounded(
-        0.5, lo=0.0, hi=10.0, doc="raw scan hit closer than this: back away from it"
+        0.35, lo=0.0, hi=10.0,
+        doc="raw scan hit closer than this: back away from it (the last line: vehicle radius "
+        "+ 5 cm, inside the planner's own collision distance so it does not fight the planner)",
     )
     guard_release_m: float = bounded(
         0.2, lo=0.0, hi=10.0, doc="hysteresis beyond guard_clearance_m before the planner flies"
@@ -46,7 +48,7 @@ class LimitParams:
         0.4, lo=0.0, hi=5.0, lo_open=True, doc="speed of backing away from a too-close hit"
     )
     approach_stop_m: float = bounded(
-        0.7, lo=0.0, hi=10.0, doc="approach speed toward any raw hit reaches 0 at this distance"
+        0.45, lo=0.0, hi=10.0, doc="approach speed toward any raw hit reaches 0 at this distance"
     )
     approach_decel_m_s2: float = bounded(
         1.5, lo=0.0, hi=20.0, lo_open=True, doc="braking deceleration the approach limit assumes"
