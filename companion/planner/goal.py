@@ -91,11 +91,16 @@ class GeodesicGoal:
             )
         self.weight_h = float(w[0])  # Q_h
         self.weight_down = float(w[2])  # Q_down
+        n = values.shape[0]
         padded = np.pad(values, ((0, 1), (0, 1)), mode="edge")  # (n+1, n+1)
-        self._v00 = padded[:-1, :-1]
-        self._dn = padded[1:, :-1] - self._v00
-        self._de = padded[:-1, 1:] - self._v00
-        self._dne = padded[1:, 1:] - padded[:-1, 1:] - self._dn
+        coef = np.empty((n, n, 4))  # per cell: v00, dv/dn, dv/de, cross term (grid units)
+        coef[..., 0] = padded[:-1, :-1]
+        coef[..., 1] = padded[1:, :-1] - padded[:-1, :-1]
+        coef[..., 2] = padded[:-1, 1:] - padded[:-1, :-1]
+        coef[..., 3] = padded[1:, 1:] - padded[:-1, 1:] - coef[..., 1]
+        self._coef = coef.reshape(n * n, 4)  # one gather per lookup (np.take), as the field
+        self._n = n
+        self._inv_res = 1.0 / self.resolution_m
 
     @classmethod
     def build(
@@ -168,38 +173,49 @@ class GeodesicGoal:
         return dist.reshape(n, n)
 
     def _locate(self, north_m: np.ndarray, east_m: np.ndarray):
-        """Cell (i, j), in-cell fractions (fn, fe) and the outside-the-grid offsets (m)."""
-        n = self.values_m.shape[0]
-        gn = (np.asarray(north_m, dtype=float) - self.origin_ne_m[0]) / self.resolution_m
-        ge = (np.asarray(east_m, dtype=float) - self.origin_ne_m[1]) / self.resolution_m
-        cn = np.clip(gn, 0.0, n - 1)
-        ce = np.clip(ge, 0.0, n - 1)
-        i = np.minimum(cn.astype(np.int64), n - 2)
-        j = np.minimum(ce.astype(np.int64), n - 2)
-        return i, j, cn - i, ce - j, (gn - cn) * self.resolution_m, (ge - ce) * self.resolution_m
+        """Cell coefficients (..., 4), in-cell fractions (fn, fe) and the distance (m) the
+        clamp to the grid moved each point (None when every point is inside)."""
+        top = self._n - 1
+        gn = (np.asarray(north_m, dtype=float) - self.origin_ne_m[0]) * self._inv_res
+        ge = (np.asarray(east_m, dtype=float) - self.origin_ne_m[1]) * self._inv_res
+        gn, ge = np.broadcast_arrays(gn, ge)
+        on = oe = None
+        if gn.min() < 0 or gn.max() > top or ge.min() < 0 or ge.max() > top:
+            cn, ce = np.clip(gn, 0.0, top), np.clip(ge, 0.0, top)
+            on, oe = (gn - cn) * self.resolution_m, (ge - ce) * self.resolution_m
+            gn, ge = cn, ce
+        i = np.minimum(gn.astype(np.int64), top - 1)
+        j = np.minimum(ge.astype(np.int64), top - 1)
+        c = np.take(self._coef, i * self._n + j, axis=0)  # (..., 4)
+        return c, gn - i, ge - j, on, oe
 
     def geodesic_ne(self, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
         """Geodesic distance (m) at north/east positions that broadcast together, (...)."""
-        i, j, fn, fe, on, oe = self._locate(north_m, east_m)
-        geo = self._v00[i, j] + self._dn[i, j] * fn + (self._de[i, j] + self._dne[i, j] * fn) * fe
-        return geo + np.hypot(on, oe)
+        c, fn, fe, on, oe = self._locate(north_m, east_m)
+        geo = c[..., 3] * fn
+        geo += c[..., 2]
+        geo *= fe
+        geo += c[..., 0]
+        geo += c[..., 1] * fn
+        if on is not None:
+            geo += np.hypot(on, oe)
+        return geo
 
     def geodesic_and_gradient_ne(
         self, north_m: np.ndarray, east_m: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(geo, d geo / d north, d geo / d east), each (...)."""
-        i, j, fn, fe, on, oe = self._locate(north_m, east_m)
-        dn, de, dne = self._dn[i, j], self._de[i, j], self._dne[i, j]
-        geo = self._v00[i, j] + dn * fn + (de + dne * fn) * fe
-        g_n = (dn + dne * fe) / self.resolution_m
-        g_e = (de + dne * fn) / self.resolution_m
-        out = np.hypot(on, oe)
-        outside = out > 0
-        if np.any(outside):
+        c, fn, fe, on, oe = self._locate(north_m, east_m)
+        geo = c[..., 0] + c[..., 1] * fn + (c[..., 2] + c[..., 3] * fn) * fe
+        g_n = (c[..., 1] + c[..., 3] * fe) * self._inv_res
+        g_e = (c[..., 2] + c[..., 3] * fn) * self._inv_res
+        if on is not None:
+            out = np.hypot(on, oe)
             safe = np.maximum(out, 1e-12)
             g_n = np.where(on != 0, on / safe, g_n)
             g_e = np.where(oe != 0, oe / safe, g_e)
-        return geo + out, g_n, g_e
+            geo = geo + out
+        return geo, g_n, g_e
 
     def horizontal_cost_ne(self, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
         """sum over the last axis of Q_h geo^2 at north/east positions, (...)."""
