@@ -17,7 +17,6 @@ import numpy as np
 from companion.errors import PlannerError
 from companion.planner.cost import TrajectoryCost
 from companion.planner.dynamics import PointMassDynamics
-from companion.planner.goal import GeodesicGoal
 from companion.planner.memory import keep_freed_memory
 from companion.planner.obstacles import ObstacleDistance
 from companion.planner.params import PlannerConfig
@@ -37,13 +36,11 @@ class Samples:
 
 @dataclass(frozen=True)
 class StepContext:
-    """What every part of one step reads: the zero-control rollout, the goal, the obstacles,
-    and the geodesic goal term (None: the paper's straight-line term)."""
+    """What every part of one step reads: the zero-control rollout, the goal, the obstacles."""
 
     origin: np.ndarray  # (T+1, 3) positions with zero control (x0 + free response)
     goal_ned_m: np.ndarray  # (3,)
     obstacles: ObstacleDistance
-    geodesic: GeodesicGoal | None = None
 
 
 def softmax_weights(cost: np.ndarray, temperature: float) -> np.ndarray:
@@ -103,25 +100,8 @@ class MppiPlanner:
         ctrl = self._lift(theta)
         pos = self._positions(ctx.origin, theta)
         d = self._cost.distances(pos, ctx.obstacles)
-        cost = self._cost.from_parts(pos, ctrl, d, ctx.goal_ned_m, ctx.geodesic)
+        cost = self._cost.from_parts(pos, ctrl, d, ctx.goal_ned_m)
         return Samples(noise=noise, ctrl=ctrl, pos=pos, d=d, cost=cost)
-
-    def _geodesic(
-        self, state: PlannerState, goal_ned_m: np.ndarray, distances: ObstacleDistance
-    ) -> GeodesicGoal | None:
-        """The cost-to-go of this step (once per plan() call), or None for the paper's term."""
-        p = self.config.cost
-        if p.goal_metric != "geodesic":
-            return None
-        return GeodesicGoal.build(
-            distances,
-            goal_ned_m,
-            state.pos_ned_m[:2],
-            self._cost.q,
-            p.collision_distance_m + p.goal_grid_margin_m,
-            p.goal_grid_half_width_m,
-            p.goal_grid_resolution_m,
-        )
 
     def _transport(self, ctx: StepContext, samples: Samples) -> Samples:
         """Hook between scoring and weighting; vanilla MPPI keeps the samples as drawn."""
@@ -140,7 +120,6 @@ class MppiPlanner:
             origin=self._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s),
             goal_ned_m=goal,
             obstacles=distances,
-            geodesic=self._geodesic(state, goal, distances),
         )
         noise = self._rng.standard_normal((self._K, *self._sigma.shape))
         noise *= self._sigma

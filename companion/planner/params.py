@@ -23,7 +23,6 @@ PLANNER_KINDS = ("mppi", "scp", "scp_svgd")
 DYNAMICS_MODELS = ("velocity", "acceleration")
 SPLINE_BCS = ("not-a-knot", "natural", "clamped")
 GRADIENTS = ("numeric", "analytic")
-GOAL_METRICS = ("euclidean", "geodesic")
 
 
 def _finite(name: str, value: float) -> None:
@@ -97,12 +96,6 @@ class CostParams:
     ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision and
     adds ``collision_cost`` (far above any detour: a 20 m detour costs ~1e4). ``w_d / d`` uses
     ``max(d, min_distance_m)`` so it stays finite.
-
-    ``goal_metric``: ``euclidean`` is the paper's dx'Q dx; ``geodesic`` (beyond the paper,
-    companion/planner/goal.py) replaces the north/east part by Q_h geo^2, geo the cost-to-go
-    around the sensed obstacles on a grid of ``goal_grid_resolution_m`` cells within
-    ``goal_grid_half_width_m`` of the vehicle, where nodes at d <= collision distance +
-    ``goal_grid_margin_m`` are blocked; it needs equal north and east goal weights.
     """
 
     goal_weight: tuple[float, float, float] = (1.0, 1.0, 5.0)  # Q diagonal, 1/m^2; down x5
@@ -116,10 +109,6 @@ class CostParams:
     safety_margin_m: float = 0.2
     collision_cost: float = 1.0e5  # per colliding step
     min_distance_m: float = 0.05
-    goal_metric: str = "euclidean"  # the paper's straight line; "geodesic": cost-to-go
-    goal_grid_half_width_m: float = 15.0  # covers the 12 m sensor range and the horizon
-    goal_grid_resolution_m: float = 0.25  # 121 x 121 nodes, ~5 ms per plan() call
-    goal_grid_margin_m: float = 0.1  # blocked: d <= collision distance + this
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -137,15 +126,6 @@ class CostParams:
         _non_negative("cost.safety_margin_m", self.safety_margin_m)
         _non_negative("cost.collision_cost", self.collision_cost)
         _positive("cost.min_distance_m", self.min_distance_m)
-        _choice("cost.goal_metric", self.goal_metric, GOAL_METRICS)
-        _positive("cost.goal_grid_half_width_m", self.goal_grid_half_width_m)
-        _positive("cost.goal_grid_resolution_m", self.goal_grid_resolution_m)
-        _non_negative("cost.goal_grid_margin_m", self.goal_grid_margin_m)
-        if self.goal_metric == "geodesic" and self.goal_weight[0] != self.goal_weight[1]:
-            raise PlannerError(
-                "cost.goal_weight: goal_metric geodesic needs equal north and east weights, "
-                f"got {self.goal_weight!r}"
-            )
 
     @property
     def collision_distance_m(self) -> float:

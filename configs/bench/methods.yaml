@@ -16,6 +16,3 @@ scp_nosvgd_k50:
 scp_nosvgd_k1000:
   label: SCP-MPPI w/o SVGD (K = 1000)
   planner: {kind: scp, mppi: {num_samples: 1000}}
-scp_mppi_geo_k50:
-  label: SCP-MPPI + cost-to-go (ours, beyond the paper; K = 50)
-  planner: {kind: scp_svgd, mppi: {num_samples: 50}, cost: {goal_metric: geodesic}}
