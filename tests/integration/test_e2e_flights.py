@@ -226,8 +226,11 @@ def test_csv_flight_log_and_plot(tmp_path):
 
 @pytest.mark.slow
 def test_ardupilot_flies_forest_a_to_the_goal(tmp_path):
-    f = Flight(tmp_path, "ardupilot")
-    check_clean_arrival(f, f.wait())
+    # GUIDED flies the last velocity for 3 s if our stream stops, so near trunks the daemon
+    # keeps every setpoint one that a 3.3 s blind coast survives: this flight is the slowest
+    # (68-79 s measured under load), hence the larger time budget.
+    f = Flight(tmp_path, "ardupilot", timeout_s=150.0)
+    check_clean_arrival(f, f.wait(180.0))
     assert "ARRIVED" in f.states()
 
 
