@@ -23,6 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from companion.angles import wrap_angle_rad
 from companion.autopilot import Autopilot
 from companion.config.mission import ControlParams, RateParams
 from companion.flightlog import CsvFlightLog, FlightLog
@@ -151,10 +152,6 @@ def guard_points_ne(scan: ObstacleScan, pos_ned_m: np.ndarray, yaw_rad: float) -
     edges = [scan_to_points_ne(replace(scan, bearings_rad=bearings + d), pos_ned_m, yaw_rad)
              for d in (-half_rad, half_rad)]
     return np.concatenate([centre, *edges])
-
-
-def _wrap(angle_rad: float) -> float:
-    return (angle_rad + math.pi) % (2 * math.pi) - math.pi
 
 
 class Daemon:
@@ -543,7 +540,7 @@ class Daemon:
         odom = self.state.odometry
         if odom is None or float(np.hypot(vel_ned_m_s[0], vel_ned_m_s[1])) < c.yaw_min_speed_m_s:
             return 0.0
-        err = _wrap(math.atan2(vel_ned_m_s[1], vel_ned_m_s[0]) - odom.yaw_rad)
+        err = wrap_angle_rad(math.atan2(vel_ned_m_s[1], vel_ned_m_s[0]) - odom.yaw_rad)
         lim = c.yaw_rate_max_rad_s
         return float(np.clip(c.yaw_gain_1_s * err, -lim, lim))
 

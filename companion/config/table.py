@@ -20,6 +20,7 @@ from companion.config.fields import range_text, type_text
 from companion.config.mission import MissionConfig
 
 _PROBE_BIG = 1e9
+_INT_RANGE_RE = re.compile(r"integer from (-?\d+) to (-?\d+)")
 _CHOICES_RE = re.compile(r"must be (one of [^;]+?)(?:;|, got|$)")
 
 
@@ -85,7 +86,11 @@ def _probe_range(cls: type, name: str, default: Any) -> str:
         left = "(0"
     else:
         return ""
-    return f"{left}, inf)" if _accepts(cls, name, as_field(_PROBE_BIG))[0] else ""
+    ok, message = _accepts(cls, name, as_field(_PROBE_BIG))
+    if ok:
+        return f"{left}, inf)"
+    bounds = _INT_RANGE_RE.search(message)
+    return f"[{bounds.group(1)}, {bounds.group(2)}]" if bounds else ""
 
 
 def _rows(cls: type, prefix: str) -> list[tuple[str, str, str, str, str]]:

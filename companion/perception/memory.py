@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from companion.angles import wrap_angle_rad
+
 _KEY_OFFSET = 2**31
 
 
@@ -26,10 +28,6 @@ def _voxel_keys(points_ne_m: np.ndarray, voxel_m: float) -> np.ndarray:
     """(P,) int64 key of each point's grid cell."""
     cells = np.floor(points_ne_m / voxel_m).astype(np.int64) + _KEY_OFFSET  # (P, 2)
     return (cells[:, 0] << 32) | cells[:, 1]
-
-
-def _wrap_rad(angle_rad: np.ndarray) -> np.ndarray:
-    return (angle_rad + np.pi) % (2.0 * np.pi) - np.pi
 
 
 class PointMemory:
@@ -82,7 +80,7 @@ class PointMemory:
         valid = ~np.isnan(ranges_m)
         if len(self) == 0 or not np.any(valid):
             return 0
-        beam_b = _wrap_rad(np.asarray(bearings_ned_rad, dtype=np.float64)[valid])  # (V,)
+        beam_b = wrap_angle_rad(np.asarray(bearings_ned_rad, dtype=np.float64)[valid])  # (V,)
         beam_r = np.minimum(np.asarray(ranges_m, dtype=np.float64)[valid], range_max_m)  # (V,)
         order = np.argsort(beam_b)
         beam_b, beam_r = beam_b[order], beam_r[order]
@@ -93,7 +91,7 @@ class PointMemory:
         seen = np.zeros(len(self), dtype=bool)
         for nb in (idx - 1, idx):
             nb = nb % beam_b.shape[0]
-            d_b = _wrap_rad(pt_b - beam_b[nb])
+            d_b = wrap_angle_rad(pt_b - beam_b[nb])
             lateral = pt_r * np.abs(np.sin(d_b))
             seen |= (
                 (np.abs(d_b) < 0.5 * np.pi)

@@ -36,7 +36,7 @@ class PerceptionParams:
         20000, lo=1, hi=10_000_000, doc="cap on remembered points (newest kept)"
     )
     grid_resolution_m: float = bounded(
-        0.1, lo=0.0, hi=5.0, lo_open=True,
+        0.1, lo=0.01, hi=5.0,
         doc="distance-field grid step; also the memory voxel and the shadow point spacing",
     )
     grid_half_size_m: float = bounded(

@@ -4,6 +4,9 @@ One step (Williams et al.; Miura et al., Algorithm 1):
     sample noise dU (K, P, 3) around the warm-started mean theta (P, 3)
     -> lift theta + dU to controls (K, T, 3) -> roll out (K, T+1, 3) -> score S (K,)
     -> [transport: SVGD in the subclass] -> w = softmax(-S / lambda) -> theta += w @ dU.
+The weights are softmax(-S / lambda) as in DESIGN.md: the paper's weight equation also carries
+a lambda * sum_t (u_hat - u_tilde)' Sigma^-1 v term, which is zero here because the nominal
+sequence is the warm-started mean itself (u_hat = u_tilde).
 Subclasses override only what differs: the parameterisation (``_lift``, ``_positions``,
 ``_shift_matrix``) and ``_transport``. theta holds P = T controls here, M control points in SCP.
 """

@@ -42,9 +42,15 @@ def _non_negative(name: str, value: float) -> None:
         raise PlannerError(f"{name} must be >= 0, got {value!r}")
 
 
-def _integer(name: str, value: int, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise PlannerError(f"{name} must be an integer >= {minimum}, got {value!r}")
+def _integer(name: str, value: int, minimum: int, maximum: int) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int)
+        or not minimum <= value <= maximum
+    ):
+        raise PlannerError(
+            f"{name} must be an integer from {minimum} to {maximum}, got {value!r}"
+        )
 
 
 def _triple(name: str, value: Any, check) -> tuple[float, float, float]:
@@ -84,7 +90,7 @@ class DynamicsParams:
     def __post_init__(self) -> None:
         _choice("dynamics.model", self.model, DYNAMICS_MODELS)
         _positive("dynamics.dt_s", self.dt_s)
-        _integer("dynamics.horizon_steps", self.horizon_steps, 1)
+        _integer("dynamics.horizon_steps", self.horizon_steps, 1, 5000)
         _positive("dynamics.tau_s", self.tau_s)
 
 
@@ -142,7 +148,7 @@ class MppiParams:
     noise_sigma_m_s: tuple[float, float, float] = (0.5, 0.5, 0.1)  # per control (point)
 
     def __post_init__(self) -> None:
-        _integer("mppi.num_samples", self.num_samples, 1)
+        _integer("mppi.num_samples", self.num_samples, 1, 100_000)
         _positive("mppi.temperature", self.temperature)
         object.__setattr__(
             self,
@@ -163,7 +169,7 @@ class ScpParams:
     spline_bc: str = "not-a-knot"
 
     def __post_init__(self) -> None:
-        _integer("scp.num_control_points", self.num_control_points, 2)
+        _integer("scp.num_control_points", self.num_control_points, 2, 100)
         _choice("scp.spline_bc", self.spline_bc, SPLINE_BCS)
 
 
@@ -181,7 +187,7 @@ class SvgdParams:
     fd_step_m_s: float = 0.01
 
     def __post_init__(self) -> None:
-        _integer("svgd.iterations", self.iterations, 0)
+        _integer("svgd.iterations", self.iterations, 0, 100)
         _non_negative("svgd.step_size", self.step_size)
         _choice("svgd.gradient", self.gradient, GRADIENTS)
         _positive("svgd.fd_step_m_s", self.fd_step_m_s)

@@ -27,6 +27,9 @@ from companion.planner.params import CostParams, DynamicsParams, SvgdParams
         (lambda: CostParams(goal_weight=(1.0, -1.0, 1.0)), r"goal_weight\[1\]"),
         (lambda: CostParams(speed_max_m_s=0.0), "speed_max_m_s"),
         (lambda: DynamicsParams(dt_s=-0.1), "dt_s"),
+        # sizes that would exhaust memory at the first plan() are refused at load time
+        (lambda: DynamicsParams(horizon_steps=2_000_000), "horizon_steps"),
+        (lambda: MppiParams(num_samples=10**7), "num_samples"),
         (lambda: DynamicsParams(model="bicycle"), "model"),
         (lambda: SvgdParams(iterations=-1), "iterations"),
         (lambda: SvgdParams(gradient="magic"), "gradient"),
