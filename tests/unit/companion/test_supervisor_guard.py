@@ -8,7 +8,6 @@ import numpy as np
 from companion.supervisor import (
     LimitParams,
     Mode,
-    Observation,
     Request,
     Setpoint,
     State,
@@ -20,21 +19,14 @@ from companion.supervisor import (
 )
 from sim_bridge.lidar import LidarParams, cast_scan
 from sim_bridge.obstacle_distance import encode_obstacle_distance
+from tests.unit.companion.observations import obs
 
 LIM = LimitParams()
-GOAL = np.array([20.0, 0.0, -1.5])
 # the trunk of the crash in test_link_drop_reengages_when_configured (forest_a)
 TRUNK = np.array([[9.064, 0.749, 0.75]])
 POS = np.array([9.99, 2.21, -0.9])
 
 
-def obs(t, **kw) -> Observation:
-    base = dict(now_s=t, link_alive=True, odometry_age_s=0.05, scan_age_s=0.05,
-                mode=Mode.OFFBOARD, armed=True, armable=True, in_air=True,
-                pos_ned_m=np.array([1.0, 0.0, -1.5]), home_ned_m=np.zeros(3), goal_ned_m=GOAL,
-                plan_vel_ned_m_s=np.array([1.0, 0.0, 0.0]))
-    base.update(kw)
-    return Observation(**base)
 
 
 def flying(params: SupervisorParams | None = None) -> Supervisor:

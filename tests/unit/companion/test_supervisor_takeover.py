@@ -6,24 +6,13 @@ import pytest
 
 from companion.supervisor import (
     Mode,
-    Observation,
     Request,
     Setpoint,
     State,
     Supervisor,
     SupervisorParams,
 )
-
-GOAL = np.array([20.0, 0.0, -1.5])
-
-
-def obs(t, **kw) -> Observation:
-    base = dict(now_s=t, link_alive=True, odometry_age_s=0.05, scan_age_s=0.05,
-                mode=Mode.OFFBOARD, armed=True, armable=True, in_air=True,
-                pos_ned_m=np.array([1.0, 0.0, -1.5]), home_ned_m=np.zeros(3), goal_ned_m=GOAL,
-                plan_vel_ned_m_s=np.array([1.0, 0.0, 0.0]))
-    base.update(kw)
-    return Observation(**base)
+from tests.unit.companion.observations import obs
 
 
 def to_prestream_from_hold(t0=0.0) -> Supervisor:
