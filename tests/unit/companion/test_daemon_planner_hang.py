@@ -56,7 +56,15 @@ def test_hung_planner_stops_the_watchdog_and_ends_the_run():
     d.planner, d.notifier = planner, notifier
     d._executor = daemon_mod.concurrent.futures.ThreadPoolExecutor(1)
     try:
-        rig.run_until(lambda dec: dec.state is State.FLYING, max_s=5.0)
+        # the clock is injected but the planner thread is real: let each healthy step finish
+        # before time moves on, so a slow first step on a busy machine is not an overrun
+        for _ in range(100):
+            dec = rig.step()
+            if d._job is not None and d._job.future is not None:
+                d._job.future.result(timeout=30.0)
+            if dec.state is State.FLYING:
+                break
+        assert dec.state is State.FLYING, dec.state
         planner.stuck = True
         max_s = d.params.rates.planner_step_max_s
         # let the step start, then wait (in injected time) past the hang limit
