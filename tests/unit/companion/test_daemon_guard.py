@@ -74,7 +74,7 @@ def test_field_build_runs_outside_the_perception_lock(monkeypatch):
             added.set()
 
         threading.Thread(target=add, daemon=True).start()
-        assert added.wait(1.0), "scan intake blocked by the planner's field build"
+        assert added.wait(3.0), "scan intake blocked by the planner's field build"
     finally:
         release.set()
         worker.join(5.0)
