@@ -13,6 +13,7 @@ one-line message (exit 1).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import signal
@@ -90,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", metavar="FILE", help="write the FlightRecord JSON at exit")
     p.add_argument("--boot-time", type=_non_negative, metavar="S",
                    help="sim seconds until EKF/GPS are ready (default px4 5, ardupilot 40)")
+    p.add_argument("--guid-timeout", type=_positive, metavar="S", default=3.0,
+                   help="ArduPilot: GUID_TIMEOUT, how long GUIDED flies the last velocity "
+                   "setpoint once they stop (default 3, the firmware default)")
     p.add_argument("--duration", type=_positive, metavar="S",
                    help="stop after S sim seconds (default: run until SIGINT/SIGTERM)")
     p.add_argument("--lidar-sectors", type=_sectors, default=72,
@@ -184,6 +188,7 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     else:
         ap_params = (ardupilot_params() if args.boot_time is None
                      else ardupilot_params(args.boot_time))
+        ap_params = dataclasses.replace(ap_params, guided_timeout_s=args.guid_timeout)
         autopilot = ArduPilot(ap_params, sim)
     try:
         links = [Link("companion", open_link(args.connect))]

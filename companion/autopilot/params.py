@@ -25,6 +25,13 @@ class AutopilotParams:
         1.0, lo=0.0, hi=10.0,
         doc="ArduPilot: time in BRAKE before the hold mode (0 = straight to the hold mode)",
     )
+    ardupilot_guid_timeout_s: float = bounded(
+        3.0, lo=0.1, hi=5.0,
+        doc="ArduPilot: the vehicle's GUID_TIMEOUT, how long GUIDED flies the last velocity "
+        "if our setpoints stop (firmware default 3 s); the link-loss speed limit assumes this "
+        "+ 0.3 s lag, so a lower GUID_TIMEOUT on the vehicle (set both) allows faster flight "
+        "near trunks",
+    )
     ardupilot_require_ekf: bool = documented(
         True, "ArduPilot: armable only once EKF_STATUS_REPORT has an absolute position"
     )

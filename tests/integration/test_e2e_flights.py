@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -226,10 +227,16 @@ def test_csv_flight_log_and_plot(tmp_path):
 
 @pytest.mark.slow
 def test_ardupilot_flies_forest_a_to_the_goal(tmp_path):
-    # GUIDED flies the last velocity for 3 s if our stream stops, so near trunks the daemon
-    # keeps every setpoint one that a 3.3 s blind coast survives: this flight is the slowest
-    # (68-79 s measured under load), hence the larger time budget.
-    f = Flight(tmp_path, "ardupilot", timeout_s=150.0)
+    # GUIDED flies the last velocity for GUID_TIMEOUT if our stream stops, and the daemon keeps
+    # every setpoint one that such a blind coast survives. At the firmware default (3 s) that
+    # slows the vehicle near every trunk (68 s to timeouts measured); as the README advises,
+    # the vehicle (here the simulator) and the mission both set GUID_TIMEOUT to 1 s.
+    mission = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
+    mission["autopilot"] = {"ardupilot_guid_timeout_s": 1.0}
+    config = tmp_path / "mission.yaml"
+    config.write_text(yaml.safe_dump(mission))
+    f = Flight(tmp_path, "ardupilot", sim_args=("--guid-timeout", "1"), config=config,
+               timeout_s=150.0)
     check_clean_arrival(f, f.wait(180.0))
     assert "ARRIVED" in f.states()
 

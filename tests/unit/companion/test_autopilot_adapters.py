@@ -61,6 +61,18 @@ def test_factory_picks_adapter_and_refuses_unknown(clock):
         make_autopilot(FakeLink("other"), "other")
 
 
+def test_link_loss_coast_follows_the_vehicles_guid_timeout():
+    # PX4: COM_OF_LOSS_T 1 s + lag; ArduPilot: GUID_TIMEOUT (firmware default 3 s) + lag
+    assert make_autopilot(FakeLink("px4"), "px4").link_loss_coast_s == pytest.approx(1.3)
+    assert make_autopilot(FakeLink("ardupilot"), "ardupilot").link_loss_coast_s == (
+        pytest.approx(3.3))
+    fast = AutopilotParams(ardupilot_guid_timeout_s=1.0)
+    assert make_autopilot(FakeLink("ardupilot"), "ardupilot", fast).link_loss_coast_s == (
+        pytest.approx(1.3))
+    with pytest.raises(ValueError, match="ardupilot_guid_timeout_s"):
+        AutopilotParams(ardupilot_guid_timeout_s=0.0)
+
+
 def test_px4_offboard_request_when_armed(clock):
     link, ap = setup("px4", clock)
     ap.observe(status("px4", px4_custom_mode(4, 3), armed=True))
