@@ -97,12 +97,15 @@ class Relay:
         self.daemon_sock.close()
 
 
+# Flights get 150 s of daemon time: forest_a takes 19-37 s when the planner finds its way at
+# once, but it sometimes circles the trunk cluster at (7-11, 2-5) m for a minute first (one
+# clean-clone CI run timed out at 90 s while the vehicle was 5 m from the goal and closing).
 class Flight:
     """One scp-sim + scp-companion pair through a relay; cleans both up."""
 
     def __init__(self, tmp: Path, autopilot: str = "px4", world: str = "forest_a",
                  goal: str = "18,0,1.5", sim_args: tuple[str, ...] = (),
-                 config: Path | None = None, timeout_s: float = 90.0, gcs: bool = False):
+                 config: Path | None = None, timeout_s: float = 150.0, gcs: bool = False):
         self.tmp = tmp
         self.daemon_port = free_udp_port()
         self.relay = Relay(self.daemon_port)
@@ -130,7 +133,7 @@ class Flight:
         self.companion = subprocess.Popen(cmd, stdout=self.out, stderr=self.err, env=env,
                                           cwd=REPO)
 
-    def wait(self, timeout_s: float = 120.0) -> int:
+    def wait(self, timeout_s: float = 180.0) -> int:
         try:
             return self.companion.wait(timeout_s)
         finally:
@@ -235,9 +238,8 @@ def test_ardupilot_flies_forest_a_to_the_goal(tmp_path):
     mission["autopilot"] = {"ardupilot_guid_timeout_s": 1.0}
     config = tmp_path / "mission.yaml"
     config.write_text(yaml.safe_dump(mission))
-    f = Flight(tmp_path, "ardupilot", sim_args=("--guid-timeout", "1"), config=config,
-               timeout_s=150.0)
-    check_clean_arrival(f, f.wait(180.0))
+    f = Flight(tmp_path, "ardupilot", sim_args=("--guid-timeout", "1"), config=config)
+    check_clean_arrival(f, f.wait())
     assert "ARRIVED" in f.states()
 
 
@@ -285,7 +287,7 @@ def test_lidar_outage_brakes_and_flight_resumes(tmp_path):
         f.wait_for_state("BRAKING", 2.0)
         time.sleep(1.0)
         f.relay.drop_to_daemon.discard(MSG_OBSTACLE_DISTANCE)
-        rc = f.companion.wait(90)
+        rc = f.companion.wait(180)
     finally:
         f.finish()
     check_clean_arrival(f, rc)
@@ -320,6 +322,6 @@ def test_link_drop_reengages_when_configured(tmp_path):
     cfg.write_text(text.replace("reengage_after_link_loss: false",
                                 "reengage_after_link_loss: true"))
     f = Flight(tmp_path, "px4", sim_args=("--link-drop", "10:4"), config=cfg)
-    check_clean_arrival(f, f.wait(120))
+    check_clean_arrival(f, f.wait())
     states = f.states()
     assert "WAIT_LINK" in states[2:] and states.count("FLYING") >= 2
