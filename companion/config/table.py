@@ -21,6 +21,8 @@ from companion.config.mission import MissionConfig
 
 _PROBE_BIG = 1e9
 _INT_RANGE_RE = re.compile(r"integer from (-?\d+) to (-?\d+)")
+_MAX_RE = re.compile(r"must be <= (-?[\d.]+)")
+_MIN_RE = re.compile(r"must be >= (-?[\d.]+)")
 _CHOICES_RE = re.compile(r"must be (one of [^;]+?)(?:;|, got|$)")
 
 
@@ -82,15 +84,20 @@ def _probe_range(cls: type, name: str, default: Any) -> str:
         left = f"[{lows[0]}"
     elif _accepts(cls, name, as_field(0.0))[0]:
         left = "[0"
-    elif _accepts(cls, name, as_field(1e-9))[0]:
+    elif (probe := _accepts(cls, name, as_field(1e-9)))[0]:
         left = "(0"
+    elif lower := _MIN_RE.search(probe[1]):
+        left = f"[{lower.group(1)}"
     else:
         return ""
     ok, message = _accepts(cls, name, as_field(_PROBE_BIG))
     if ok:
         return f"{left}, inf)"
     bounds = _INT_RANGE_RE.search(message)
-    return f"[{bounds.group(1)}, {bounds.group(2)}]" if bounds else ""
+    if bounds:
+        return f"[{bounds.group(1)}, {bounds.group(2)}]"
+    upper = _MAX_RE.search(message)
+    return f"{left}, {upper.group(1)}]" if upper else ""
 
 
 def _rows(cls: type, prefix: str) -> list[tuple[str, str, str, str, str]]:
