@@ -6,7 +6,8 @@
     planner.shift(period_s)
 
 Modules: params (parameter dataclasses), dynamics (linear point mass), spline (T x M matrix),
-cost (the paper's terms), obstacles (distance interface, cylinders, scan field), svgd, mppi
+cost (the paper's terms), goal (the geodesic cost-to-go goal term, beyond the paper),
+obstacles (distance interface, cylinders, scan field), svgd, mppi
 (the shared loop, vanilla MPPI), scp (SCP-MPPI with and without SVGD), memory (the heap
 setting a planner applies once so large steps reuse their temporaries).
 """

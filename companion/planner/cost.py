@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.planner.goal import GeodesicGoal
 from companion.planner.obstacles import ObstacleDistance
 from companion.planner.params import CostParams
 
@@ -100,12 +101,18 @@ class TrajectoryCost:
         return np.asarray(obstacles.distance(pos[..., 1:, :]), dtype=float)
 
     def from_parts(
-        self, pos: np.ndarray, ctrl: np.ndarray, d: np.ndarray, goal_ned_m: np.ndarray
+        self,
+        pos: np.ndarray,
+        ctrl: np.ndarray,
+        d: np.ndarray,
+        goal_ned_m: np.ndarray,
+        geodesic: GeodesicGoal | None = None,
     ) -> np.ndarray:
-        """S (...) from rollouts and their distances."""
+        """S (...) from rollouts and their distances (``geodesic``: replaces dx'Q dx)."""
         p = self.params
+        goal = goal_cost(pos, goal_ned_m, self.q) if geodesic is None else geodesic.cost(pos)
         return (
-            goal_cost(pos, goal_ned_m, self.q)
+            goal
             + control_cost(ctrl, self.r)
             + speed_cost(ctrl, p.speed_max_m_s, p.speed_weight_s_m)
             + self.obstacle_part(d)
@@ -124,13 +131,17 @@ class TrajectoryCost:
         ctrl: np.ndarray,
         goal_ned_m: np.ndarray,
         obstacles: ObstacleDistance,
+        geodesic: GeodesicGoal | None = None,
     ) -> tuple[np.ndarray, np.ndarray, CostGradient]:
         """(S (K,), d (K, T), gradient) for rollouts pos (K, T+1, 3), ctrl (K, T, 3)."""
         p = self.params
         d32, grad_d = obstacles.distance_and_gradient(pos[:, 1:, :])
         d = np.asarray(d32, dtype=float)
-        S = self.from_parts(pos, ctrl, d, goal_ned_m)
-        d_pos = 2.0 * (pos[:, 1:, :] - goal_ned_m) * self.q
+        S = self.from_parts(pos, ctrl, d, goal_ned_m, geodesic)
+        if geodesic is None:
+            d_pos = 2.0 * (pos[:, 1:, :] - goal_ned_m) * self.q
+        else:
+            d_pos = geodesic.gradient(pos)
         barrier = np.where(d > p.min_distance_m, -p.obstacle_weight_m / (d * d), 0.0)
         barrier -= np.where(d <= p.collision_distance_m, self._collision_slope, 0.0)
         d_pos += barrier[..., None] * grad_d

@@ -20,6 +20,7 @@ import numpy as np
 from companion.errors import PlannerError
 from companion.planner.cost import TrajectoryCost
 from companion.planner.dynamics import PointMassDynamics
+from companion.planner.goal import GeodesicGoal
 from companion.planner.memory import keep_freed_memory
 from companion.planner.obstacles import ObstacleDistance
 from companion.planner.params import PlannerConfig
@@ -39,11 +40,13 @@ class Samples:
 
 @dataclass(frozen=True)
 class StepContext:
-    """What every part of one step reads: the zero-control rollout, the goal, the obstacles."""
+    """What every part of one step reads: the zero-control rollout, the goal, the obstacles,
+    and the geodesic goal term (None: the paper's straight-line term)."""
 
     origin: np.ndarray  # (T+1, 3) positions with zero control (x0 + free response)
     goal_ned_m: np.ndarray  # (3,)
     obstacles: ObstacleDistance
+    geodesic: GeodesicGoal | None = None
 
 
 def softmax_weights(cost: np.ndarray, temperature: float) -> np.ndarray:
@@ -51,6 +54,12 @@ def softmax_weights(cost: np.ndarray, temperature: float) -> np.ndarray:
     z = -(cost - cost.min()) / temperature
     w = np.exp(z)
     return w / w.sum()
+
+
+def project_to_ball(theta: np.ndarray, radius: float) -> np.ndarray:
+    """Scale every row of theta (..., 3) whose norm exceeds radius back onto the ball."""
+    norm = np.sqrt(np.einsum("...j,...j->...", theta, theta))[..., None]
+    return theta * np.minimum(1.0, radius / np.maximum(norm, 1e-12))
 
 
 class MppiPlanner:
@@ -100,11 +109,33 @@ class MppiPlanner:
     # --- the loop ---------------------------------------------------------------------------
     def _evaluate(self, ctx: StepContext, noise: np.ndarray) -> Samples:
         theta = self._mean + noise
+        if self.config.mppi.project_samples:
+            theta = project_to_ball(theta, self.config.cost.speed_max_m_s)
+            noise = theta - self._mean
         ctrl = self._lift(theta)
         pos = self._positions(ctx.origin, theta)
         d = self._cost.distances(pos, ctx.obstacles)
-        cost = self._cost.from_parts(pos, ctrl, d, ctx.goal_ned_m)
+        cost = self._cost.from_parts(pos, ctrl, d, ctx.goal_ned_m, ctx.geodesic)
         return Samples(noise=noise, ctrl=ctrl, pos=pos, d=d, cost=cost)
+
+    def _geodesic(
+        self, state: PlannerState, goal_ned_m: np.ndarray, distances: ObstacleDistance
+    ) -> GeodesicGoal | None:
+        """The cost-to-go of this step (once per plan() call), or None for the paper's term."""
+        p = self.config.cost
+        if p.goal_metric != "geodesic":
+            return None
+        return GeodesicGoal.build(
+            distances,
+            goal_ned_m,
+            state.pos_ned_m[:2],
+            self._cost.q,
+            p.collision_distance_m + p.goal_grid_margin_m,
+            p.goal_grid_half_width_m,
+            p.goal_grid_resolution_m,
+            p.goal_grid_clearance_weight,
+            p.goal_grid_clearance_width_m,
+        )
 
     def _transport(self, ctx: StepContext, samples: Samples) -> Samples:
         """Hook between scoring and weighting; vanilla MPPI keeps the samples as drawn."""
@@ -123,12 +154,16 @@ class MppiPlanner:
             origin=self._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s),
             goal_ned_m=goal,
             obstacles=distances,
+            geodesic=self._geodesic(state, goal, distances),
         )
         noise = self._rng.standard_normal((self._K, *self._sigma.shape))
         noise *= self._sigma
+        if self.config.mppi.brake_sample:
+            noise[-1] = -self._mean
         samples = self._transport(ctx, self._evaluate(ctx, noise))
         w = softmax_weights(samples.cost, self.config.mppi.temperature)
-        self._mean = self._mean + np.tensordot(w, samples.noise, axes=1)
+        step = np.tensordot(w, samples.noise, axes=1)  # (P, 3)
+        self._mean = self._mean + self.config.mppi.update_rate * step
         controls = self._lift(self._mean)
         if not np.all(np.isfinite(controls)):
             self.reset()

@@ -23,6 +23,7 @@ PLANNER_KINDS = ("mppi", "scp", "scp_svgd")
 DYNAMICS_MODELS = ("velocity", "acceleration")
 SPLINE_BCS = ("not-a-knot", "natural", "clamped")
 GRADIENTS = ("numeric", "analytic")
+GOAL_METRICS = ("euclidean", "geodesic")
 
 
 def _finite(name: str, value: float) -> None:
@@ -40,6 +41,11 @@ def _non_negative(name: str, value: float) -> None:
     _finite(name, value)
     if value < 0:
         raise PlannerError(f"{name} must be >= 0, got {value!r}")
+
+
+def _at_most(name: str, value: float, maximum: float) -> None:
+    if value > maximum:
+        raise PlannerError(f"{name} must be <= {maximum:g}, got {value!r}")
 
 
 def _integer(name: str, value: int, minimum: int, maximum: int) -> None:
@@ -102,6 +108,16 @@ class CostParams:
     ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision and
     adds ``collision_cost`` (far above any detour: a 20 m detour costs ~1e4). ``w_d / d`` uses
     ``max(d, min_distance_m)`` so it stays finite.
+
+    ``goal_metric``: ``euclidean`` is the paper's dx'Q dx; ``geodesic`` (beyond the paper, the
+    default; companion/planner/goal.py) replaces the north/east part by Q_h geo^2, geo the
+    cost-to-go around the sensed obstacles on a grid of ``goal_grid_resolution_m`` cells
+    within ``goal_grid_half_width_m`` of the vehicle. Nodes at d <= collision distance +
+    ``goal_grid_margin_m`` are blocked; within ``goal_grid_clearance_width_m`` of that, a metre
+    costs up to 1 + ``goal_grid_clearance_weight`` metres, so the route prefers wide gaps but
+    still takes a narrow one when the detour is long. It needs equal north and east goal
+    weights. Measured (docs/results.md): the paper's term leaves SCP-MPPI stuck in the
+    U-pockets of forest_c; a hard 0.1 m margin closes 1.2-1.4 m gaps on random forests.
     """
 
     goal_weight: tuple[float, float, float] = (1.0, 1.0, 5.0)  # Q diagonal, 1/m^2; down x5
@@ -115,6 +131,12 @@ class CostParams:
     safety_margin_m: float = 0.2
     collision_cost: float = 1.0e5  # per colliding step
     min_distance_m: float = 0.05
+    goal_metric: str = "geodesic"  # cost-to-go; "euclidean": the paper's straight line
+    goal_grid_half_width_m: float = 15.0  # covers the 12 m sensor range and the horizon
+    goal_grid_resolution_m: float = 0.25  # 121 x 121 nodes, ~5 ms per plan() call
+    goal_grid_margin_m: float = 0.0  # blocked: d <= collision distance + this
+    goal_grid_clearance_weight: float = 4.0  # extra cost per metre right at the blocked edge
+    goal_grid_clearance_width_m: float = 0.5  # distance over which that extra cost falls to 0
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -132,6 +154,23 @@ class CostParams:
         _non_negative("cost.safety_margin_m", self.safety_margin_m)
         _non_negative("cost.collision_cost", self.collision_cost)
         _positive("cost.min_distance_m", self.min_distance_m)
+        _choice("cost.goal_metric", self.goal_metric, GOAL_METRICS)
+        _positive("cost.goal_grid_half_width_m", self.goal_grid_half_width_m)
+        _at_most("cost.goal_grid_half_width_m", self.goal_grid_half_width_m, 30.0)
+        _finite("cost.goal_grid_resolution_m", self.goal_grid_resolution_m)
+        if self.goal_grid_resolution_m < 0.1:  # with <= 30 m: at most 601 x 601 nodes
+            raise PlannerError(
+                f"cost.goal_grid_resolution_m must be >= 0.1, got {self.goal_grid_resolution_m!r}"
+            )
+        _at_most("cost.goal_grid_resolution_m", self.goal_grid_resolution_m, 5.0)
+        _non_negative("cost.goal_grid_margin_m", self.goal_grid_margin_m)
+        _non_negative("cost.goal_grid_clearance_weight", self.goal_grid_clearance_weight)
+        _positive("cost.goal_grid_clearance_width_m", self.goal_grid_clearance_width_m)
+        if self.goal_metric == "geodesic" and self.goal_weight[0] != self.goal_weight[1]:
+            raise PlannerError(
+                "cost.goal_weight: goal_metric geodesic needs equal north and east weights, "
+                f"got {self.goal_weight!r}"
+            )
 
     @property
     def collision_distance_m(self) -> float:
@@ -141,15 +180,36 @@ class CostParams:
 
 @dataclass(frozen=True)
 class MppiParams:
-    """Sampling and weighting shared by all three planners: w = softmax(-S / lambda)."""
+    """Sampling and weighting shared by all three planners: w = softmax(-S / lambda).
+
+    Beyond the paper (measured in docs/results.md, all on by default):
+    ``project_samples`` scales every sampled control (point) into |u| <= u_max, so the mean,
+    a convex combination of samples, stays within the speed limit (without it SVGD steps near
+    a trunk threw the mean to 10 m/s and the vehicle flew at the 2 m/s clamp into trunks).
+    ``brake_sample`` makes the last of the K samples theta = 0 (stop), so a collision-free
+    choice exists whenever stopping is one. ``update_rate`` is the step size gamma of
+    theta += gamma * w @ dU (1 is the paper's MPPI; Wagener et al. 2019, DMD-MPC): with
+    K = 50 and near-argmin weights the full step jumps to one sample per planner step, and
+    0.3 cut the RMS jerk of the command about 3x with no loss of success.
+    """
 
     num_samples: int = 50  # K
     temperature: float = 300.0  # lambda, in cost units
     noise_sigma_m_s: tuple[float, float, float] = (0.5, 0.5, 0.1)  # per control (point)
+    project_samples: bool = True  # each sampled control (point) into the ball |u| <= u_max
+    brake_sample: bool = True  # the last of the K samples is theta = 0 (stop)
+    update_rate: float = 0.3  # gamma in theta += gamma * w @ dU; 1 = the paper
 
     def __post_init__(self) -> None:
         _integer("mppi.num_samples", self.num_samples, 1, 100_000)
         _positive("mppi.temperature", self.temperature)
+        for name in ("project_samples", "brake_sample"):
+            if not isinstance(getattr(self, name), bool):
+                raise PlannerError(
+                    f"mppi.{name} must be true or false, got {getattr(self, name)!r}"
+                )
+        _positive("mppi.update_rate", self.update_rate)
+        _at_most("mppi.update_rate", self.update_rate, 1.0)
         object.__setattr__(
             self,
             "noise_sigma_m_s",

@@ -59,7 +59,9 @@ class ScpSvgdPlanner(ScpPlanner):
 
     def _analytic_gradient(self, ctx: StepContext, samples: Samples) -> np.ndarray:
         """dS/dtheta (K, M, 3) = G' dS/dpos + B' dS/dctrl (chain rule through A, B, the field)."""
-        _, _, g = self._cost.gradient(samples.pos, samples.ctrl, ctx.goal_ned_m, ctx.obstacles)
+        _, _, g = self._cost.gradient(
+            samples.pos, samples.ctrl, ctx.goal_ned_m, ctx.obstacles, ctx.geodesic
+        )
         return self.rollout_matrix[1:].T @ g.d_pos + self.spline.T @ g.d_ctrl
 
     def _numeric_gradient(self, ctx: StepContext, samples: Samples) -> np.ndarray:
@@ -71,6 +73,8 @@ class ScpSvgdPlanner(ScpPlanner):
         re-evaluated on the moved speeds |u + h B e_j|; the distance terms need new lookups
         only for north/east moves (the distance ignores down, so a down move changes nothing),
         and each moves one coordinate, so the other is shared (``distance_ne``, (K, M, T)).
+        With the geodesic goal only its down part is quadratic; its north/east part is looked
+        up at the moved coordinates like the distance terms.
         """
         h = self.config.svgd.fd_step_m_s
         p = self.config.cost
@@ -79,9 +83,10 @@ class ScpSvgdPlanner(ScpPlanner):
         G = self.rollout_matrix[1:].T  # (M, T)
         B = self.spline.T  # (M, T)
         err = pos[:, 1:, :] - ctx.goal_ned_m  # (K, T, 3)
-        quadratic = q * (2 * h * (G @ err) + h * h * (G * G).sum(axis=1)[:, None]) + 0.5 * r * (
-            2 * h * (B @ ctrl) + h * h * (B * B).sum(axis=1)[:, None]
-        )
+        goal_q = q if ctx.geodesic is None else q * np.array([0.0, 0.0, 1.0])  # looked up below
+        quadratic = goal_q * (
+            2 * h * (G @ err) + h * h * (G * G).sum(axis=1)[:, None]
+        ) + 0.5 * r * (2 * h * (B @ ctrl) + h * h * (B * B).sum(axis=1)[:, None])
         umax, w_v = p.speed_max_m_s, p.speed_weight_s_m
         speed2 = np.einsum("ktj,ktj->kt", ctrl, ctrl)  # (K, T)
         ctrl_jt = np.ascontiguousarray(ctrl.transpose(0, 2, 1))  # (K, 3, T)
@@ -100,4 +105,9 @@ class ScpSvgdPlanner(ScpPlanner):
         obstacle = np.zeros_like(quadratic)
         obstacle[:, :, 0] = cost.obstacle_part(distance_ne(ctx.obstacles, north + hG, east)) - base
         obstacle[:, :, 1] = cost.obstacle_part(distance_ne(ctx.obstacles, north, east + hG)) - base
+        geo = ctx.geodesic
+        if geo is not None:
+            base_goal = geo.horizontal_cost_ne(pos[:, 1:, 0], pos[:, 1:, 1])[:, None]  # (K, 1)
+            obstacle[:, :, 0] += geo.horizontal_cost_ne(north + hG, east) - base_goal
+            obstacle[:, :, 1] += geo.horizontal_cost_ne(north, east + hG) - base_goal
         return (quadratic + speed + obstacle) / h

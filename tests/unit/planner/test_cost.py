@@ -52,7 +52,10 @@ def test_collision_costs_more_than_a_long_detour():
 
 
 def _setup(distances, rng):
-    config = PlannerConfig(kind="scp_svgd").with_changes(mppi={"num_samples": 8})
+    # the projection onto the speed ball is not part of the cost: test the cost alone
+    config = PlannerConfig(kind="scp_svgd").with_changes(
+        mppi={"num_samples": 8, "project_samples": False}
+    )
     planner = ScpSvgdPlanner(config, rng)
     state = PlannerState(np.array([0.0, 0.3, -2.0]), np.zeros(3))
     ctx = StepContext(

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from companion.bench.speed import ray_cast_points_ne
+from companion.errors import PlannerError
 from companion.planner import (
     CylinderDistance,
     PlannerConfig,
@@ -11,6 +12,7 @@ from companion.planner import (
     ScanDistanceField,
     make_planner,
 )
+from companion.planner.mppi import project_to_ball
 
 TREES = np.array([[4.0, 0.3, 0.5], [6.0, -1.5, 0.5], [7.0, 1.5, 0.5]])
 START = np.array([0.0, 0.0, -2.0])
@@ -77,9 +79,17 @@ def _fly(config, seed, sensing):
     return False, clearance
 
 
+PAPER = {  # the paper's planner: straight-line goal term, raw samples, full MPPI step
+    "cost": {"goal_metric": "euclidean"},
+    "mppi": {"project_samples": False, "brake_sample": False, "update_rate": 1.0},
+}
 CONFIGS = {  # _fly's vehicle takes the command at once: the velocity model matches it
+    # vanilla MPPI flies this toy only as the paper runs it, tuned (measured: with the default
+    # projection, stop sample and 0.3 step it parks at (5.7, 0.6) between the trunks)
     "mppi": PlannerConfig(kind="mppi").with_changes(
-        mppi={"num_samples": 300, "temperature": 1000.0, "noise_sigma_m_s": (1.0, 1.0, 0.2)},
+        cost=PAPER["cost"],
+        mppi={**PAPER["mppi"], "num_samples": 300, "temperature": 1000.0,
+              "noise_sigma_m_s": (1.0, 1.0, 0.2)},
         dynamics={"model": "velocity"},
     ),
     "scp": PlannerConfig(kind="scp"),
@@ -109,7 +119,7 @@ WALL = np.array([[4.0, east, 0.4] for east in np.arange(-4.0, 4.01, 1.6)])
 
 
 def _wall_share(kind, seed, gradient="numeric"):
-    config = PlannerConfig(kind=kind).with_changes(svgd={"gradient": gradient})
+    config = PlannerConfig(kind=kind).with_changes(svgd={"gradient": gradient}, **PAPER)
     planner = make_planner(config, np.random.default_rng(seed))
     state = PlannerState(np.array([0.0, 0.3, -2.0]), np.zeros(3))
     shares = [
@@ -136,3 +146,63 @@ def test_analytic_svgd_raises_collision_free_share_at_a_wall():
     without = np.mean([_wall_share("scp", s) for s in seeds])
     # measured: ~0.75 with analytic SVGD vs ~0.53 without (8 seeds; ~0.47 with no ramp)
     assert with_svgd > without + 0.1
+
+
+def test_project_to_ball_scales_only_rows_outside():
+    theta = np.array([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0], [0.0, 0.0, 0.0]])
+    out = project_to_ball(theta, 1.5)
+    np.testing.assert_allclose(out, [[0.9, 1.2, 0.0], [0.3, 0.4, 0.0], [0.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("kind", ["mppi", "scp", "scp_svgd"])
+def test_samples_and_mean_stay_within_the_speed_limit(kind, seed):
+    """Far goal, wide noise: the goal term pulls every sample past u_max; none gets there."""
+    config = PlannerConfig(kind=kind).with_changes(mppi={"noise_sigma_m_s": (3.0, 3.0, 1.0)})
+    planner = make_planner(config, np.random.default_rng(seed))
+    u_max = config.cost.speed_max_m_s
+    state = PlannerState(START, np.zeros(3))
+    for _ in range(5):
+        planner.plan(state, np.array([100.0, 0.0, -2.0]), CylinderDistance(TREES))
+        planner.shift(PERIOD_S)
+    assert np.linalg.norm(planner._mean, axis=-1).max() <= u_max + 1e-9
+    unprojected = make_planner(
+        config.with_changes(mppi={"project_samples": False}), np.random.default_rng(seed)
+    )
+    for _ in range(5):
+        unprojected.plan(state, np.array([100.0, 0.0, -2.0]), CylinderDistance(TREES))
+        unprojected.shift(PERIOD_S)
+    assert np.linalg.norm(unprojected._mean, axis=-1).max() > u_max + 0.5  # the test can fail
+
+
+def test_brake_sample_is_the_way_out_when_every_other_sample_collides(seed):
+    """Flying at 1.5 m/s at a wall 1.5 m ahead with no noise: only the stop sample is free,
+    and the mean moves update_rate of the way to it."""
+    config = PlannerConfig(kind="scp").with_changes(
+        mppi={"noise_sigma_m_s": (0.0, 0.0, 0.0)}, cost={"goal_metric": "euclidean"}
+    )
+    planner = make_planner(config, np.random.default_rng(seed))
+    forward = np.array([1.5, 0.0, 0.0])
+    planner._mean[:] = forward
+    wall = CylinderDistance(np.array([[2.0, east, 0.2] for east in np.arange(-6.0, 6.01, 0.3)]))
+    result = planner.plan(PlannerState(START, forward), GOAL, wall)
+    collision_m = config.cost.collision_distance_m
+    free = np.all(wall.distance(result.samples_path_ned_m[:, 1:]) > collision_m, axis=1)
+    assert not free[:-1].any() and free[-1]  # K - 1 copies of the mean collide, stop does not
+    rate = config.mppi.update_rate
+    np.testing.assert_allclose(planner._mean, np.tile((1.0 - rate) * forward, (4, 1)))
+    no_brake = make_planner(config.with_changes(mppi={"brake_sample": False}),
+                            np.random.default_rng(seed))
+    no_brake._mean[:] = forward
+    no_brake.plan(PlannerState(START, forward), GOAL, wall)
+    np.testing.assert_allclose(no_brake._mean, np.tile(forward, (4, 1)))  # nothing better
+
+
+@pytest.mark.parametrize("value", [0.0, -0.1, 1.5, float("nan")])
+def test_update_rate_must_be_in_zero_one(value):
+    with pytest.raises(PlannerError, match=r"mppi\.update_rate"):
+        PlannerConfig.from_dict({"mppi": {"update_rate": value}})
+
+
+def test_switches_must_be_booleans():
+    with pytest.raises(PlannerError, match=r"mppi\.brake_sample"):
+        PlannerConfig.from_dict({"mppi": {"brake_sample": "yes"}})

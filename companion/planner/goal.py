@@ -1,0 +1,253 @@
+"""Cost-to-go goal term: geodesic (obstacle-avoiding) distance to the goal over the sensed map.
+
+Beyond the paper, whose goal term sum_t dx'Q dx pulls every state along the straight line and
+so has local minima in U-shaped pockets of trees. Once per plan() call the obstacle distance is
+sampled on a coarse square grid around the vehicle; nodes with d <= blocked_distance_m are
+blocked (unsensed space is free); Dijkstra (8-connected, no corner cutting) from a virtual
+source gives every free node its path length to the goal, each metre weighted by
+1 + clearance_weight * near^2, near = 1 at the blocked distance falling linearly to 0
+``clearance_width_m`` further out, so the route prefers wide gaps without closing narrow ones.
+The source connects to the four nodes of the goal's cell, or, when the goal lies outside the
+grid, to every border node, each with its straight-line distance to the goal. Nodes Dijkstra
+does not reach (blocked, or cut off) take the value of the nearest reached node plus the
+distance to it, so the field is finite and leads out of blocked cells. The term is
+
+    sum_t Q_h geo(x_t)^2 + Q_down (x_t,down - goal_down)^2
+
+with geo interpolated bilinearly (a query outside the grid: border value plus the distance to
+the border), so its weights mean what the paper's Q means on open ground, where geo is the
+horizontal straight-line distance.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from companion.errors import PlannerError
+from companion.planner.obstacles import ObstacleDistance, distance_ne
+
+_SQRT2 = float(np.sqrt(2.0))
+
+
+@lru_cache(maxsize=4)
+def _grid_edges(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """8-connected edges of an n x n node grid in CSR order.
+
+    Returns (indptr (n*n+1,), dst (E,), length_cells (E,), src (E,), corners (E, 2)): corners
+    are the two orthogonal neighbours a diagonal edge passes between (both = dst for a straight
+    edge), so a diagonal is open only when both are free.
+    """
+    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    src_l, dst_l, len_l, c1_l, c2_l = [], [], [], [], []
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            if di == 0 and dj == 0:
+                continue
+            ok = (ii + di >= 0) & (ii + di < n) & (jj + dj >= 0) & (jj + dj < n)
+            si, sj = ii[ok], jj[ok]
+            src = si * n + sj
+            dst = (si + di) * n + (sj + dj)
+            src_l.append(src)
+            dst_l.append(dst)
+            len_l.append(np.full(src.shape, _SQRT2 if di and dj else 1.0))
+            c1_l.append((si + di) * n + sj if di and dj else dst)
+            c2_l.append(si * n + (sj + dj) if di and dj else dst)
+    src = np.concatenate(src_l)
+    order = np.argsort(src, kind="stable")
+    src = src[order]
+    dst = np.concatenate(dst_l)[order]
+    length = np.concatenate(len_l)[order]
+    corners = np.stack([np.concatenate(c1_l)[order], np.concatenate(c2_l)[order]], axis=1)
+    indptr = np.zeros(n * n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n * n), out=indptr[1:])
+    return indptr, dst, length, src, corners
+
+
+class GeodesicGoal:
+    """The geodesic goal term for one plan() call; built by ``GeodesicGoal.build``."""
+
+    def __init__(
+        self,
+        values_m: np.ndarray,
+        origin_ne_m: np.ndarray,
+        resolution_m: float,
+        goal_ned_m: np.ndarray,
+        weight_ned: np.ndarray,
+    ) -> None:
+        values = np.asarray(values_m, dtype=float)  # (n, n) geodesic distance at the nodes
+        if values.ndim != 2 or min(values.shape) < 2 or not np.all(np.isfinite(values)):
+            raise PlannerError(f"values_m must be a finite 2D grid of >= 2 x 2, got {values.shape}")
+        self.values_m = values
+        self.origin_ne_m = np.asarray(origin_ne_m, dtype=float).reshape(2)
+        self.resolution_m = float(resolution_m)
+        self.goal_ned_m = np.asarray(goal_ned_m, dtype=float).reshape(3)
+        w = np.asarray(weight_ned, dtype=float).reshape(3)
+        if w[0] != w[1]:
+            raise PlannerError(
+                f"cost.goal_weight: geodesic needs equal north and east weights, got {tuple(w)}"
+            )
+        self.weight_h = float(w[0])  # Q_h
+        self.weight_down = float(w[2])  # Q_down
+        n = values.shape[0]
+        padded = np.pad(values, ((0, 1), (0, 1)), mode="edge")  # (n+1, n+1)
+        coef = np.empty((n, n, 4))  # per cell: v00, dv/dn, dv/de, cross term (grid units)
+        coef[..., 0] = padded[:-1, :-1]
+        coef[..., 1] = padded[1:, :-1] - padded[:-1, :-1]
+        coef[..., 2] = padded[:-1, 1:] - padded[:-1, :-1]
+        coef[..., 3] = padded[1:, 1:] - padded[:-1, 1:] - coef[..., 1]
+        self._coef = coef.reshape(n * n, 4)  # one gather per lookup (np.take), as the field
+        self._n = n
+        self._inv_res = 1.0 / self.resolution_m
+
+    @classmethod
+    def build(
+        cls,
+        obstacles: ObstacleDistance,
+        goal_ned_m: np.ndarray,
+        center_ne_m: np.ndarray,
+        weight_ned: np.ndarray,
+        blocked_distance_m: float,
+        half_width_m: float,
+        resolution_m: float,
+        clearance_weight: float = 0.0,
+        clearance_width_m: float = 0.5,
+    ) -> GeodesicGoal:
+        """Sample ``obstacles`` on the grid centred at ``center_ne_m`` and run Dijkstra.
+
+        ``clearance_weight`` 0 gives plain path length (see the module docstring)."""
+        goal = np.asarray(goal_ned_m, dtype=float).reshape(3)
+        center = np.asarray(center_ne_m, dtype=float).reshape(2)
+        n = int(np.ceil(2 * half_width_m / resolution_m)) + 1
+        origin = center - half_width_m
+        axis = np.arange(n) * resolution_m
+        d = np.asarray(
+            distance_ne(obstacles, origin[0] + axis[:, None], origin[1] + axis[None, :]),
+            dtype=float,
+        )  # (n, n)
+        free = (d > blocked_distance_m).ravel()  # (n*n,)
+        near = np.clip(1.0 - (d - blocked_distance_m) / clearance_width_m, 0.0, 1.0).ravel()
+        factor = 1.0 + clearance_weight * near * near  # (n*n,) per-metre cost near obstacles
+        goal_grid = (goal[:2] - origin) / resolution_m  # goal in grid units
+        if np.all((goal_grid >= 0) & (goal_grid <= n - 1)):
+            lo = np.minimum(np.floor(goal_grid).astype(int), n - 2)
+            cells = np.array([[lo[0] + a, lo[1] + b] for a in (0, 1) for b in (0, 1)])
+            seeds = cells[:, 0] * n + cells[:, 1]
+            free[seeds] = True  # the goal's own cell is always open
+        else:
+            border = np.zeros((n, n), dtype=bool)
+            border[[0, -1], :] = True
+            border[:, [0, -1]] = True
+            seeds = np.flatnonzero(border.ravel() & free)
+            cells = np.stack(np.divmod(seeds, n), axis=1)
+        seed_cells = np.hypot(*(cells - goal_grid).T)  # (S,) straight line to the goal
+        values = (
+            cls._dijkstra(free, n, seeds, seed_cells, factor) * resolution_m
+        )  # (n, n), inf: not reached
+        reached = np.isfinite(values)
+        if not reached.any():
+            values = np.hypot(
+                *np.meshgrid(axis + origin[0] - goal[0], axis + origin[1] - goal[1], indexing="ij")
+            )
+        elif not reached.all():
+            dist_cells, (ri, rj) = ndimage.distance_transform_edt(~reached, return_indices=True)
+            values = values[ri, rj] + dist_cells * resolution_m
+        return cls(values, origin, resolution_m, goal, weight_ned)
+
+    @staticmethod
+    def _dijkstra(
+        free: np.ndarray, n: int, seeds: np.ndarray, seed_cells: np.ndarray,
+        factor: np.ndarray,
+    ) -> np.ndarray:
+        """Path length in cells (n, n) from the virtual source (node n*n) through free nodes."""
+        indptr, dst, length, src, corners = _grid_edges(n)
+        open_edge = free[src] & free[dst] & free[corners[:, 0]] & free[corners[:, 1]]
+        # inf: a closed edge is never relaxed; an open one costs its length times the mean
+        # clearance factor of its two nodes
+        data = np.where(open_edge, length * 0.5 * (factor[src] + factor[dst]), np.inf)
+        grid = n * n
+        graph = csr_matrix(
+            (
+                np.concatenate([data, seed_cells]),
+                np.concatenate([dst, seeds]),
+                np.concatenate([indptr, [indptr[-1] + len(seeds)]]),
+            ),
+            shape=(grid + 1, grid + 1),
+        )
+        dist = dijkstra(graph, directed=True, indices=grid)  # (n*n + 1,)
+        dist = dist[:grid]
+        dist[~free] = np.inf
+        return dist.reshape(n, n)
+
+    def _locate(self, north_m: np.ndarray, east_m: np.ndarray):
+        """Cell coefficients (..., 4), in-cell fractions (fn, fe) and the distance (m) the
+        clamp to the grid moved each point (None when every point is inside)."""
+        top = self._n - 1
+        gn = (np.asarray(north_m, dtype=float) - self.origin_ne_m[0]) * self._inv_res
+        ge = (np.asarray(east_m, dtype=float) - self.origin_ne_m[1]) * self._inv_res
+        gn, ge = np.broadcast_arrays(gn, ge)
+        on = oe = None
+        if gn.min() < 0 or gn.max() > top or ge.min() < 0 or ge.max() > top:
+            cn, ce = np.clip(gn, 0.0, top), np.clip(ge, 0.0, top)
+            on, oe = (gn - cn) * self.resolution_m, (ge - ce) * self.resolution_m
+            gn, ge = cn, ce
+        i = np.minimum(gn.astype(np.int64), top - 1)
+        j = np.minimum(ge.astype(np.int64), top - 1)
+        c = np.take(self._coef, i * self._n + j, axis=0)  # (..., 4)
+        return c, gn - i, ge - j, on, oe
+
+    def geodesic_ne(self, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
+        """Geodesic distance (m) at north/east positions that broadcast together, (...)."""
+        c, fn, fe, on, oe = self._locate(north_m, east_m)
+        geo = c[..., 3] * fn
+        geo += c[..., 2]
+        geo *= fe
+        geo += c[..., 0]
+        geo += c[..., 1] * fn
+        if on is not None:
+            geo += np.hypot(on, oe)
+        return geo
+
+    def geodesic_and_gradient_ne(
+        self, north_m: np.ndarray, east_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(geo, d geo / d north, d geo / d east), each (...)."""
+        c, fn, fe, on, oe = self._locate(north_m, east_m)
+        geo = c[..., 0] + c[..., 1] * fn + (c[..., 2] + c[..., 3] * fn) * fe
+        g_n = (c[..., 1] + c[..., 3] * fe) * self._inv_res
+        g_e = (c[..., 2] + c[..., 3] * fn) * self._inv_res
+        if on is not None:
+            out = np.hypot(on, oe)
+            safe = np.maximum(out, 1e-12)
+            g_n = np.where(on != 0, on / safe, g_n)
+            g_e = np.where(oe != 0, oe / safe, g_e)
+            geo = geo + out
+        return geo, g_n, g_e
+
+    def horizontal_cost_ne(self, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
+        """sum over the last axis of Q_h geo^2 at north/east positions, (...)."""
+        geo = self.geodesic_ne(north_m, east_m)
+        return self.weight_h * np.einsum("...t,...t->...", geo, geo)
+
+    def cost(self, pos: np.ndarray) -> np.ndarray:
+        """sum_t Q_h geo^2 + Q_down dz^2 over pos[..., 1:, :]; pos (..., T+1, 3) -> (...)."""
+        states = pos[..., 1:, :]
+        dz = states[..., 2] - self.goal_ned_m[2]
+        return self.horizontal_cost_ne(states[..., 0], states[..., 1]) + self.weight_down * (
+            dz * dz
+        ).sum(axis=-1)
+
+    def gradient(self, pos: np.ndarray) -> np.ndarray:
+        """d cost / d pos[..., 1:, :], (..., T, 3)."""
+        states = pos[..., 1:, :]
+        geo, g_n, g_e = self.geodesic_and_gradient_ne(states[..., 0], states[..., 1])
+        grad = np.empty(states.shape)
+        scale = 2.0 * self.weight_h * geo
+        grad[..., 0] = scale * g_n
+        grad[..., 1] = scale * g_e
+        grad[..., 2] = 2.0 * self.weight_down * (states[..., 2] - self.goal_ned_m[2])
+        return grad
