@@ -106,6 +106,12 @@ def cases() -> list[Case]:
                     ),
                 )
             )
+    rows.append(
+        Case(
+            "SCP-MPPI K=50 L=3 numeric, paper goal",  # the straight-line term: the geodesic's cost
+            base.with_changes(kind="scp_svgd", cost={"goal_metric": "euclidean"}),
+        )
+    )
     return rows
 
 
