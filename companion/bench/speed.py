@@ -178,7 +178,7 @@ def time_field_build(points_ne_m: np.ndarray, repeats: int) -> tuple[float, floa
 
 def format_table(result: dict) -> str:
     cols = ("cyl ms", "cyl Hz", "cyl cpu", "scan ms", "scan Hz", "scan cpu")
-    head = f"{'planner':34s}" + "".join(f"{c:>9s}" for c in cols)
+    head = f"{'planner':40s}" + "".join(f"{c:>9s}" for c in cols)
     lines = [
         f"median of {result['repeats']} steps, single thread; {result['cylinders']} cylinders; "
         f"scan field from {result['scan_points']} hits",
@@ -189,7 +189,7 @@ def format_table(result: dict) -> str:
     ]
     for r in result["rows"]:
         lines.append(
-            f"{r['planner']:34s}"
+            f"{r['planner']:40s}"
             + "".join(
                 f"{r[f'{m}_ms']:9.2f}{r[f'{m}_hz']:9.1f}{r[f'{m}_cpu_ms']:9.2f}"
                 for m in ("cylinders", "scan_field")
