@@ -64,7 +64,8 @@ planner:
     safety_margin_m: 0.4
 
 perception:
-  memory_s: 4.0                   # forget a trunk this long after it was last seen
+  memory_s: 30.0                  # forget a trunk this long after it was last seen (the default;
+                                  # a short memory reopens pockets the vehicle backed out of)
   max_points: 20000               # cap on remembered points (newest kept)
   grid_resolution_m: 0.1          # distance-field cell; also the memory voxel
   grid_half_size_m: 15.0          # field covers +- this around the vehicle (> LiDAR range)
