@@ -8,7 +8,7 @@ source gives every free node its path length to the goal, each metre weighted by
 1 + clearance_weight * near^2, near = 1 at the blocked distance falling linearly to 0
 ``clearance_width_m`` further out, so the route prefers wide gaps without closing narrow ones.
 The source connects to the four nodes of the goal's cell, or, when the goal lies outside the
-grid, to every border node, each with its straight-line distance to the goal. Nodes Dijkstra
+grid, to every free border node, each with its straight-line distance to the goal. Nodes Dijkstra
 does not reach (blocked, or cut off) take the value of the nearest reached node plus the
 distance to it, so the field is finite and leads out of blocked cells. The term is
 
@@ -114,8 +114,8 @@ class GeodesicGoal:
         blocked_distance_m: float,
         half_width_m: float,
         resolution_m: float,
-        clearance_weight: float = 0.0,
-        clearance_width_m: float = 0.5,
+        clearance_weight: float,
+        clearance_width_m: float,
     ) -> GeodesicGoal:
         """Sample ``obstacles`` on the grid centred at ``center_ne_m`` and run Dijkstra.
 

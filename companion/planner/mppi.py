@@ -4,9 +4,10 @@ One step (Williams et al.; Miura et al., Algorithm 1):
     sample noise dU (K, P, 3) around the warm-started mean theta (P, 3)
     -> lift theta + dU to controls (K, T, 3) -> roll out (K, T+1, 3) -> score S (K,)
     -> [transport: SVGD in the subclass] -> w = softmax(-S / lambda) -> theta += gamma w @ dU.
-Beyond the paper (``MppiParams``): theta + dU is projected into |u| <= u_max, the last sample
-is the stop (theta + dU = 0), gamma defaults to 0.3 (the paper: 1), and the goal term may be
-the geodesic cost-to-go (``goal.GeodesicGoal``, built once per step).
+Beyond the paper (``MppiParams``): each control (point) of theta + dU is projected into
+|u| <= u_max, the last sample is the stop (theta + dU = 0; SVGD does not move it), gamma
+defaults to 0.3 (the paper: 1), and the goal term may be the geodesic cost-to-go
+(``goal.GeodesicGoal``, built once per step).
 The weights are softmax(-S / lambda) as in DESIGN.md: the paper's weight equation also carries
 a lambda * sum_t (u_hat - u_tilde)' Sigma^-1 v term, which is zero here because the nominal
 sequence is the warm-started mean itself (u_hat = u_tilde).
@@ -112,6 +113,9 @@ class MppiPlanner:
     # --- the loop ---------------------------------------------------------------------------
     def _evaluate(self, ctx: StepContext, noise: np.ndarray) -> Samples:
         theta = self._mean + noise
+        if not np.all(np.isfinite(theta)):  # e.g. an SVGD step blew up: no lookups with NaN
+            self.reset()
+            raise PlannerError("planner produced non-finite samples; warm start reset")
         if self.config.mppi.project_samples:
             theta = project_to_ball(theta, self.config.cost.speed_max_m_s)
             noise = theta - self._mean

@@ -183,14 +183,16 @@ class MppiParams:
     """Sampling and weighting shared by all three planners: w = softmax(-S / lambda).
 
     Beyond the paper (measured in docs/results.md, all on by default):
-    ``project_samples`` scales every sampled control (point) into |u| <= u_max, so the mean,
-    a convex combination of samples, stays within the speed limit (without it SVGD steps near
-    a trunk threw the mean to 10 m/s and the vehicle flew at the 2 m/s clamp into trunks).
-    ``brake_sample`` makes the last of the K samples theta = 0 (stop), so a collision-free
-    choice exists whenever stopping is one. ``update_rate`` is the step size gamma of
-    theta += gamma * w @ dU (1 is the paper's MPPI; Wagener et al. 2019, DMD-MPC): with
-    K = 50 and near-argmin weights the full step jumps to one sample per planner step, and
-    0.3 cut the RMS jerk of the command about 3x with no loss of success.
+    ``project_samples`` scales every sampled control (point) into |u| <= u_max, so the mean's
+    control points, convex combinations of samples, stay within the speed limit too (the
+    spline between them may overshoot a little, which C(u) prices); without it SVGD steps near
+    a trunk threw the mean to 10 m/s and the vehicle flew at the 2 m/s clamp into trunks.
+    ``brake_sample`` makes the last of the K samples theta = 0 (stop; SVGD leaves it there),
+    so a collision-free choice exists whenever stopping is one; it needs K >= 2.
+    ``update_rate`` is the step size gamma of theta += gamma * w @ dU (1 is the paper's MPPI;
+    Wagener et al. 2019, DMD-MPC): with K = 50 and near-argmin weights the full step jumps to
+    one sample per planner step, and 0.3 cut the RMS jerk of the command about 4x with no loss
+    of success.
     """
 
     num_samples: int = 50  # K
@@ -208,6 +210,11 @@ class MppiParams:
                 raise PlannerError(
                     f"mppi.{name} must be true or false, got {getattr(self, name)!r}"
                 )
+        if self.brake_sample and self.num_samples < 2:
+            raise PlannerError(
+                "mppi.num_samples must be >= 2 with mppi.brake_sample (the last sample is the "
+                f"stop), got {self.num_samples}"
+            )
         _positive("mppi.update_rate", self.update_rate)
         _at_most("mppi.update_rate", self.update_rate, 1.0)
         object.__setattr__(

@@ -54,6 +54,8 @@ class ScpSvgdPlanner(ScpPlanner):
             grad_cost = gradient(ctx, samples)  # (K, M, 3)
             grad_logp = grad_log_likelihood(samples.cost, grad_cost).reshape(K, -1)
             phi = svgd_direction(samples.noise.reshape(K, -1), grad_logp)
+            if self.config.mppi.brake_sample:
+                phi[-1] = 0.0  # the stop sample stays the stop (it still repels the others)
             samples = self._evaluate(ctx, samples.noise + svgd.step_size * phi.reshape(K, -1, 3))
         return samples
 

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 from companion.errors import PlannerError
-from companion.planner import CylinderDistance, PlannerConfig, PlannerState
+from companion.planner import CylinderDistance, PlannerConfig, PlannerState, make_planner
 from companion.planner.goal import GeodesicGoal
 from companion.planner.mppi import StepContext
 from companion.planner.params import CostParams
 from companion.planner.scp import ScpSvgdPlanner
 
 Q = np.array([1.0, 1.0, 5.0])
+PLAIN = (0.0, 0.5)  # no clearance weight: the path length itself
 
 
 def _wall(north_m: float, east_lo_m: float, east_hi_m: float) -> CylinderDistance:
@@ -28,6 +29,7 @@ def test_open_ground_geodesic_is_straight_line_along_axis():
         0.6,
         15.0,
         0.25,
+        *PLAIN,
     )
     np.testing.assert_allclose(goal.geodesic_ne(np.array([0.0, 3.0]), np.zeros(2)), [8.0, 5.0])
     # goal outside the grid: border distance to the goal plus the way to the border
@@ -39,6 +41,7 @@ def test_open_ground_geodesic_is_straight_line_along_axis():
         0.6,
         15.0,
         0.25,
+        *PLAIN,
     )
     assert far.geodesic_ne(np.array(0.0), np.array(0.0)) == pytest.approx(40.0)
 
@@ -50,7 +53,9 @@ def test_geodesic_around_a_wall_is_longer_and_matches_hand_value():
     # a wall end: diagonal from (0, 0) to (2.75, -2.75), straight to (7.25, -2.75), diagonal to
     # (10, 0): 2 * 2.75 * sqrt(2) + 4.5 (octile, the 8-connected metric).
     wall = _wall(5.0, -2.0, 2.0)
-    goal = GeodesicGoal.build(wall, np.array([10.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25)
+    goal = GeodesicGoal.build(
+        wall, np.array([10.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25, *PLAIN
+    )
     geo = float(goal.geodesic_ne(np.array(0.0), np.array(0.0)))
     hand = 2 * 2.75 * np.sqrt(2) + 4.5
     assert geo > 10.0 + 1.0  # longer than the straight line
@@ -59,7 +64,9 @@ def test_geodesic_around_a_wall_is_longer_and_matches_hand_value():
 
 def test_gradient_matches_central_differences():
     wall = _wall(5.0, -2.0, 2.0)
-    goal = GeodesicGoal.build(wall, np.array([10.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25)
+    goal = GeodesicGoal.build(
+        wall, np.array([10.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25, *PLAIN
+    )
     rng = np.random.default_rng(3)
     pos = np.concatenate([rng.uniform(-14, 14, (6, 9, 2)), rng.uniform(-3, -1, (6, 9, 1))], -1)
     pos[0, 3, :2] = [20.0, 3.0]  # outside the grid
@@ -84,13 +91,14 @@ def test_unreachable_goal_gives_finite_field_and_no_error():
     angles = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     ring = np.stack([8 + 2 * np.cos(angles), 2 * np.sin(angles), 0 * angles], axis=1)
     goal = GeodesicGoal.build(
-        CylinderDistance(ring), np.array([8.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25
+        CylinderDistance(ring), np.array([8.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25,
+        *PLAIN,
     )
     assert np.all(np.isfinite(goal.values_m))
     inside = goal.geodesic_ne(np.array(8.5), np.array(0.0))
     outside = goal.geodesic_ne(np.array([3.0, 0.0]), np.array([0.0, 0.0]))
     assert inside < 1.0 and np.all(outside > 2.0) and outside[1] > outside[0]
-    # everything blocked (the vehicle in a dense block, the goal cell open): still finite
+    # everything blocked (the vehicle in a dense block, the goal outside the grid): still finite
     dense = GeodesicGoal.build(
         CylinderDistance(np.array([[0.0, 0.0, 30.0]])),
         np.array([40.0, 0.0, -2.0]),
@@ -99,6 +107,7 @@ def test_unreachable_goal_gives_finite_field_and_no_error():
         0.5,
         15.0,
         0.25,
+        *PLAIN,
     )
     assert np.all(np.isfinite(dense.values_m))
 
@@ -154,18 +163,23 @@ def test_planner_gradients_with_geodesic_goal(rng):
     assert np.all(err <= 1e-3 * size + 1e-2)
 
 
-def test_geodesic_planner_with_no_svgd_equals_scp(rng):
-    from companion.planner import make_planner
-
-    cfg = PlannerConfig(kind="scp_svgd").with_changes(
-        cost={"goal_metric": "geodesic"}, svgd={"iterations": 0}
-    )
-    wall = _wall(5.0, -2.0, 2.0)
-    state = PlannerState(np.array([0.0, 0.0, -2.0]), np.zeros(3))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_geodesic_plan_rounds_a_wall_the_straight_line_term_stops_at(seed):
+    """An 8 m wall across the way: after ten warm-started steps the geodesic plan passes a
+    wall end (beyond north 5, |east| > 4), the paper's term ends in front of the wall."""
+    wall = _wall(5.0, -4.0, 4.0)
     goal = np.array([10.0, 0.0, -2.0])
-    a = make_planner(cfg, np.random.default_rng(1)).plan(state, goal, wall)
-    b = make_planner(cfg.with_changes(kind="scp"), np.random.default_rng(1)).plan(state, goal, wall)
-    np.testing.assert_array_equal(a.controls_ned_m_s, b.controls_ned_m_s)
+    state = PlannerState(np.array([0.0, 0.0, -2.0]), np.zeros(3))
+    ends = {}
+    for metric in ("geodesic", "euclidean"):
+        config = PlannerConfig(kind="scp_svgd").with_changes(cost={"goal_metric": metric})
+        planner = make_planner(config, np.random.default_rng(seed))
+        for _ in range(10):
+            result = planner.plan(state, goal, wall)
+        ends[metric] = result.path_ned_m
+    north, east = ends["geodesic"][-1, 0], ends["geodesic"][-1, 1]
+    assert north > 5.0 and abs(east) > 4.0
+    assert ends["euclidean"][:, 0].max() < 4.5
 
 
 def test_clearance_weight_prefers_a_wide_gap_over_a_narrow_one():
@@ -176,7 +190,7 @@ def test_clearance_weight_prefers_a_wide_gap_over_a_narrow_one():
         np.concatenate([_wall(5.0, -6.0, -0.7).cylinders, _wall(5.0, 0.7, 4.0).cylinders])
     )
     goal = np.array([10.0, 0.0, -2.0])
-    plain = GeodesicGoal.build(wall, goal, np.zeros(2), Q, 0.5, 15.0, 0.25)
+    plain = GeodesicGoal.build(wall, goal, np.zeros(2), Q, 0.5, 15.0, 0.25, *PLAIN)
     weighted = GeodesicGoal.build(wall, goal, np.zeros(2), Q, 0.5, 15.0, 0.25, 4.0, 0.5)
     start = np.array(0.0), np.array(0.0)
     assert float(plain.geodesic_ne(*start)) == pytest.approx(10.0, abs=0.3)

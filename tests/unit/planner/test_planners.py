@@ -197,6 +197,23 @@ def test_brake_sample_is_the_way_out_when_every_other_sample_collides(seed):
     np.testing.assert_allclose(no_brake._mean, np.tile(forward, (4, 1)))  # nothing better
 
 
+def test_svgd_moves_every_sample_but_the_stop(seed):
+    """SCP-MPPI at the same wall: after the SVGD transport the last sample is still theta = 0
+    (its rollout is the free response of the measured velocity) and it is collision-free."""
+    config = PlannerConfig(kind="scp_svgd").with_changes(cost={"goal_metric": "euclidean"})
+    planner = make_planner(config, np.random.default_rng(seed))
+    forward = np.array([1.5, 0.0, 0.0])
+    planner._mean[:] = forward
+    wall = CylinderDistance(np.array([[2.0, east, 0.2] for east in np.arange(-6.0, 6.01, 0.3)]))
+    state = PlannerState(START, forward)
+    result = planner.plan(state, GOAL, wall)
+    stop_path = planner._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s)
+    np.testing.assert_allclose(result.samples_path_ned_m[-1], stop_path, atol=1e-12)
+    assert np.all(wall.distance(stop_path[1:]) > config.cost.collision_distance_m)
+    moved = result.samples_path_ned_m[:-1, -1] - (stop_path[-1] + 7.5 * forward)
+    assert np.abs(moved).max() > 0.1  # the others were sampled and transported
+
+
 @pytest.mark.parametrize("value", [0.0, -0.1, 1.5, float("nan")])
 def test_update_rate_must_be_in_zero_one(value):
     with pytest.raises(PlannerError, match=r"mppi\.update_rate"):
@@ -206,3 +223,17 @@ def test_update_rate_must_be_in_zero_one(value):
 def test_switches_must_be_booleans():
     with pytest.raises(PlannerError, match=r"mppi\.brake_sample"):
         PlannerConfig.from_dict({"mppi": {"brake_sample": "yes"}})
+
+
+def test_stop_sample_needs_a_second_sample():
+    with pytest.raises(PlannerError, match=r"mppi\.num_samples must be >= 2"):
+        PlannerConfig.from_dict({"mppi": {"num_samples": 1}})
+    PlannerConfig.from_dict({"mppi": {"num_samples": 1, "brake_sample": False}})
+
+
+def test_non_finite_samples_raise_a_planner_error_and_reset(rng):
+    planner = make_planner(PlannerConfig(kind="scp_svgd"), rng)
+    planner._mean[1, 0] = np.nan  # as if a step had blown up
+    with pytest.raises(PlannerError, match="non-finite"):
+        planner.plan(PlannerState(START, np.zeros(3)), GOAL, CylinderDistance(TREES))
+    assert np.all(planner._mean == 0.0)
