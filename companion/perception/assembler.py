@@ -25,11 +25,9 @@ beams are the parts' elements up to each part's last known one, sorted by bearin
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
-from companion.perception.decode import scan_from_obstacle_distance
 from companion.perception.scan import ObstacleScan
 
 _BINS_PER_DEG = 10
@@ -79,31 +77,6 @@ class ScanAssembler:
         self._window_s = float(window_s)
         self._parts: list[ObstacleScan] = []
         self._covered = np.zeros(_BINS, dtype=bool)
-
-    def add(
-        self,
-        time_s: float,
-        distances_cm: Sequence[int],
-        increment_deg: int,
-        increment_f: float,
-        angle_offset_deg: float,
-        min_distance_cm: int,
-        max_distance_cm: int,
-        frame: int,
-    ) -> list[ObstacleScan]:
-        """Decode one message (ScanRejected if malformed, pending data kept) and add_scan it."""
-        return self.add_scan(
-            scan_from_obstacle_distance(
-                time_s,
-                distances_cm,
-                increment_deg,
-                increment_f,
-                angle_offset_deg,
-                min_distance_cm,
-                max_distance_cm,
-                frame,
-            )
-        )
 
     def add_scan(self, scan: ObstacleScan) -> list[ObstacleScan]:
         """Add one decoded message's scan; return the finished revolutions, oldest first.

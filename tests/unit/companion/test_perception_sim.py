@@ -67,7 +67,7 @@ def test_direct_lidar_scan_points_lie_on_trunks(yaw_deg):
 def test_coarse_obstacle_distance_round_trip(yaw_deg):
     yaw = math.radians(yaw_deg)
     (msg,) = encode_obstacle_distance(_lidar(yaw), sectors=72)
-    (scan,) = ScanAssembler().add(**_decode(msg))
+    (scan,) = ScanAssembler().add_scan(scan_from_obstacle_distance(**_decode(msg)))
     assert scan.ranges_m.shape == (72,)
     pts = scan_to_points_ne(scan, POS, yaw)
     ranges = np.hypot(*(pts - POS[:2]).T)
@@ -82,7 +82,7 @@ def test_fine_obstacle_distance_assembles_one_revolution():
     yaw = math.radians(30.0)
     msgs = encode_obstacle_distance(_lidar(yaw, beams=720), sectors=72, fine=True)
     asm = ScanAssembler()
-    out = [asm.add(**_decode(m)) for m in msgs]
+    out = [asm.add_scan(scan_from_obstacle_distance(**_decode(m))) for m in msgs]
     assert [len(o) for o in out] == [0] * (len(msgs) - 1) + [1]
     scan = out[-1][0]
     assert scan.ranges_m.shape == (288,)
@@ -95,7 +95,7 @@ def test_fine_obstacle_distance_assembles_one_revolution():
 def test_fine_mode_with_unused_tail_assembles_one_revolution():
     msgs = encode_obstacle_distance(_lidar(0.0), sectors=36, fine=True)  # 2.5 deg, 90 deg each
     asm = ScanAssembler()
-    out = [asm.add(**_decode(m)) for m in msgs]
+    out = [asm.add_scan(scan_from_obstacle_distance(**_decode(m))) for m in msgs]
     assert [len(o) for o in out] == [0, 0, 0, 1]
     scan = out[-1][0]
     assert scan.ranges_m.shape == (144,)
@@ -108,7 +108,7 @@ def test_field_from_daemon_path_matches_world_clearance():
     yaw = math.radians(20.0)
     msgs = encode_obstacle_distance(_lidar(yaw, beams=720), sectors=72, fine=True)
     asm = ScanAssembler()
-    scans = [s for m in msgs for s in asm.add(**_decode(m))]
+    scans = [s for m in msgs for s in asm.add_scan(scan_from_obstacle_distance(**_decode(m)))]
     assert perception.add_scan(scans[0], POS, yaw)
     field = perception.field(POS[:2], now_s=1.0)
     # points on the way from the vehicle to the nearest trunk, 0.3 .. 1.5 m from its face
