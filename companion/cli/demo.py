@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,13 +15,9 @@ from pathlib import Path
 
 import yaml
 
+from companion.cli.processes import free_udp_port, stop_process
+
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _world_file(name: str) -> Path:
@@ -42,16 +36,6 @@ def _goal_text(world: Path) -> str:
     return ",".join(f"{float(v):g}" for v in goal)
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m companion.cli.demo", description=__doc__)
     p.add_argument("--world", default="forest_b")
@@ -67,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    port = _free_udp_port()
+    port = free_udp_port()
     bindir = Path(sys.executable).parent
     sim_cmd = [str(bindir / "scp-sim"), "--world", str(world), "--autopilot", args.autopilot,
                "--connect", f"udpout:127.0.0.1:{port}", "--record", str(out / "record.json"),
@@ -86,11 +70,11 @@ def main(argv: list[str] | None = None) -> int:
             rc = daemon.wait()
         except KeyboardInterrupt:
             print("demo: interrupted, stopping both processes", file=sys.stderr)
-            _stop(daemon)
+            stop_process(daemon)
             rc = daemon.returncode
         finally:
             time.sleep(0.5)
-            _stop(sim)
+            stop_process(sim)
     if summary.is_file():
         print(summary.read_text(encoding="utf-8").strip())
         record = out / "record.json"

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import select
-import signal
 import socket
 import subprocess
 import sys
@@ -22,16 +21,12 @@ from pathlib import Path
 import pytest
 import yaml
 
+from companion.cli.processes import free_udp_port, stop_process
+
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 MSG_SET_POSITION_TARGET_LOCAL_NED = 84
 MSG_OBSTACLE_DISTANCE = 330
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def mavlink_msgid(data: bytes) -> int | None:
@@ -141,13 +136,7 @@ class Flight:
 
     def finish(self) -> None:
         for proc in (self.companion, self.sim):
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+            stop_process(proc)
         self.relay.close()
         for fh in (self.sim_log, self.out, self.err):
             fh.close()
