@@ -14,6 +14,12 @@ Q = np.array([1.0, 1.0, 5.0])
 PLAIN = (0.0, 0.5)  # no clearance weight: the path length itself
 
 
+def _build(obstacles, goal_ne_m, blocked_m=0.5, clearance=PLAIN) -> GeodesicGoal:
+    """The goal term around a vehicle at the origin on the default 15 m / 0.25 m grid."""
+    goal = np.array([*goal_ne_m, -2.0])
+    return GeodesicGoal.build(obstacles, goal, np.zeros(2), Q, blocked_m, 15.0, 0.25, *clearance)
+
+
 def _wall(north_m: float, east_lo_m: float, east_hi_m: float) -> CylinderDistance:
     """Thin trunks 0.1 m apart along east at ``north_m``: an east-west wall."""
     east = np.arange(east_lo_m, east_hi_m + 1e-9, 0.1)
@@ -21,28 +27,10 @@ def _wall(north_m: float, east_lo_m: float, east_hi_m: float) -> CylinderDistanc
 
 
 def test_open_ground_geodesic_is_straight_line_along_axis():
-    goal = GeodesicGoal.build(
-        CylinderDistance(np.zeros((0, 3))),
-        np.array([8.0, 0.0, -2.0]),
-        np.zeros(2),
-        Q,
-        0.6,
-        15.0,
-        0.25,
-        *PLAIN,
-    )
+    goal = _build(CylinderDistance(np.zeros((0, 3))), (8.0, 0.0), blocked_m=0.6)
     np.testing.assert_allclose(goal.geodesic_ne(np.array([0.0, 3.0]), np.zeros(2)), [8.0, 5.0])
     # goal outside the grid: border distance to the goal plus the way to the border
-    far = GeodesicGoal.build(
-        CylinderDistance(np.zeros((0, 3))),
-        np.array([40.0, 0.0, -2.0]),
-        np.zeros(2),
-        Q,
-        0.6,
-        15.0,
-        0.25,
-        *PLAIN,
-    )
+    far = _build(CylinderDistance(np.zeros((0, 3))), (40.0, 0.0), blocked_m=0.6)
     assert far.geodesic_ne(np.array(0.0), np.array(0.0)) == pytest.approx(40.0)
 
 
@@ -53,9 +41,7 @@ def test_geodesic_around_a_wall_is_longer_and_matches_hand_value():
     # a wall end: diagonal from (0, 0) to (2.75, -2.75), straight to (7.25, -2.75), diagonal to
     # (10, 0): 2 * 2.75 * sqrt(2) + 4.5 (octile, the 8-connected metric).
     wall = _wall(5.0, -2.0, 2.0)
-    goal = GeodesicGoal.build(
-        wall, np.array([10.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25, *PLAIN
-    )
+    goal = _build(wall, (10.0, 0.0))
     geo = float(goal.geodesic_ne(np.array(0.0), np.array(0.0)))
     hand = 2 * 2.75 * np.sqrt(2) + 4.5
     assert geo > 10.0 + 1.0  # longer than the straight line
@@ -64,9 +50,7 @@ def test_geodesic_around_a_wall_is_longer_and_matches_hand_value():
 
 def test_gradient_matches_central_differences():
     wall = _wall(5.0, -2.0, 2.0)
-    goal = GeodesicGoal.build(
-        wall, np.array([10.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25, *PLAIN
-    )
+    goal = _build(wall, (10.0, 0.0))
     rng = np.random.default_rng(3)
     pos = np.concatenate([rng.uniform(-14, 14, (6, 9, 2)), rng.uniform(-3, -1, (6, 9, 1))], -1)
     pos[0, 3, :2] = [20.0, 3.0]  # outside the grid
@@ -90,25 +74,13 @@ def test_unreachable_goal_gives_finite_field_and_no_error():
     # goal inside a closed ring of trunks: the outside is cut off
     angles = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     ring = np.stack([8 + 2 * np.cos(angles), 2 * np.sin(angles), 0 * angles], axis=1)
-    goal = GeodesicGoal.build(
-        CylinderDistance(ring), np.array([8.0, 0.0, -2.0]), np.zeros(2), Q, 0.5, 15.0, 0.25,
-        *PLAIN,
-    )
+    goal = _build(CylinderDistance(ring), (8.0, 0.0))
     assert np.all(np.isfinite(goal.values_m))
     inside = goal.geodesic_ne(np.array(8.5), np.array(0.0))
     outside = goal.geodesic_ne(np.array([3.0, 0.0]), np.array([0.0, 0.0]))
     assert inside < 1.0 and np.all(outside > 2.0) and outside[1] > outside[0]
     # everything blocked (the vehicle in a dense block, the goal outside the grid): still finite
-    dense = GeodesicGoal.build(
-        CylinderDistance(np.array([[0.0, 0.0, 30.0]])),
-        np.array([40.0, 0.0, -2.0]),
-        np.zeros(2),
-        Q,
-        0.5,
-        15.0,
-        0.25,
-        *PLAIN,
-    )
+    dense = _build(CylinderDistance(np.array([[0.0, 0.0, 30.0]])), (40.0, 0.0))
     assert np.all(np.isfinite(dense.values_m))
 
 
@@ -189,9 +161,8 @@ def test_clearance_weight_prefers_a_wide_gap_over_a_narrow_one():
     wall = CylinderDistance(
         np.concatenate([_wall(5.0, -6.0, -0.7).cylinders, _wall(5.0, 0.7, 4.0).cylinders])
     )
-    goal = np.array([10.0, 0.0, -2.0])
-    plain = GeodesicGoal.build(wall, goal, np.zeros(2), Q, 0.5, 15.0, 0.25, *PLAIN)
-    weighted = GeodesicGoal.build(wall, goal, np.zeros(2), Q, 0.5, 15.0, 0.25, 4.0, 0.5)
+    plain = _build(wall, (10.0, 0.0))
+    weighted = _build(wall, (10.0, 0.0), clearance=(4.0, 0.5))
     start = np.array(0.0), np.array(0.0)
     assert float(plain.geodesic_ne(*start)) == pytest.approx(10.0, abs=0.3)
     assert float(weighted.geodesic_ne(*start)) > float(plain.geodesic_ne(*start)) + 0.5

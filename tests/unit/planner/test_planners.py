@@ -154,24 +154,39 @@ def test_project_to_ball_scales_only_rows_outside():
     np.testing.assert_allclose(out, [[0.9, 1.2, 0.0], [0.3, 0.4, 0.0], [0.0, 0.0, 0.0]])
 
 
-@pytest.mark.parametrize("kind", ["mppi", "scp", "scp_svgd"])
-def test_samples_and_mean_stay_within_the_speed_limit(kind, seed):
-    """Far goal, wide noise: the goal term pulls every sample past u_max; none gets there."""
-    config = PlannerConfig(kind=kind).with_changes(mppi={"noise_sigma_m_s": (3.0, 3.0, 1.0)})
+def _mean_toward_a_far_goal(config, seed):
+    """The warm-started mean (P, 3) after five steps toward a goal 100 m away."""
     planner = make_planner(config, np.random.default_rng(seed))
-    u_max = config.cost.speed_max_m_s
     state = PlannerState(START, np.zeros(3))
     for _ in range(5):
         planner.plan(state, np.array([100.0, 0.0, -2.0]), CylinderDistance(TREES))
         planner.shift(PERIOD_S)
-    assert np.linalg.norm(planner._mean, axis=-1).max() <= u_max + 1e-9
-    unprojected = make_planner(
-        config.with_changes(mppi={"project_samples": False}), np.random.default_rng(seed)
+    return planner._mean
+
+
+@pytest.mark.parametrize("kind", ["mppi", "scp", "scp_svgd"])
+def test_samples_and_mean_stay_within_the_speed_limit(kind, seed):
+    """Far goal, wide noise: the goal term pulls every sample past u_max; none gets there."""
+    config = PlannerConfig(kind=kind).with_changes(mppi={"noise_sigma_m_s": (3.0, 3.0, 1.0)})
+    u_max = config.cost.speed_max_m_s
+    projected = _mean_toward_a_far_goal(config, seed)
+    assert np.linalg.norm(projected, axis=-1).max() <= u_max + 1e-9
+    unprojected = _mean_toward_a_far_goal(
+        config.with_changes(mppi={"project_samples": False}), seed
     )
-    for _ in range(5):
-        unprojected.plan(state, np.array([100.0, 0.0, -2.0]), CylinderDistance(TREES))
-        unprojected.shift(PERIOD_S)
-    assert np.linalg.norm(unprojected._mean, axis=-1).max() > u_max + 0.5  # the test can fail
+    assert np.linalg.norm(unprojected, axis=-1).max() > u_max + 0.5  # the test can fail
+
+
+FORWARD = np.array([1.5, 0.0, 0.0])  # m/s, NED
+CLOSE_WALL = CylinderDistance(np.array([[2.0, east, 0.2] for east in np.arange(-6.0, 6.01, 0.3)]))
+
+
+def _plan_at_the_close_wall(config, seed):
+    """One step flying FORWARD, mean warm-started at FORWARD, 1.5 m before CLOSE_WALL."""
+    planner = make_planner(config, np.random.default_rng(seed))
+    planner._mean[:] = FORWARD
+    state = PlannerState(START, FORWARD)
+    return planner, state, planner.plan(state, GOAL, CLOSE_WALL)
 
 
 def test_brake_sample_is_the_way_out_when_every_other_sample_collides(seed):
@@ -180,37 +195,27 @@ def test_brake_sample_is_the_way_out_when_every_other_sample_collides(seed):
     config = PlannerConfig(kind="scp").with_changes(
         mppi={"noise_sigma_m_s": (0.0, 0.0, 0.0)}, cost={"goal_metric": "euclidean"}
     )
-    planner = make_planner(config, np.random.default_rng(seed))
-    forward = np.array([1.5, 0.0, 0.0])
-    planner._mean[:] = forward
-    wall = CylinderDistance(np.array([[2.0, east, 0.2] for east in np.arange(-6.0, 6.01, 0.3)]))
-    result = planner.plan(PlannerState(START, forward), GOAL, wall)
+    planner, _, result = _plan_at_the_close_wall(config, seed)
     collision_m = config.cost.collision_distance_m
-    free = np.all(wall.distance(result.samples_path_ned_m[:, 1:]) > collision_m, axis=1)
+    free = np.all(CLOSE_WALL.distance(result.samples_path_ned_m[:, 1:]) > collision_m, axis=1)
     assert not free[:-1].any() and free[-1]  # K - 1 copies of the mean collide, stop does not
     rate = config.mppi.update_rate
-    np.testing.assert_allclose(planner._mean, np.tile((1.0 - rate) * forward, (4, 1)))
-    no_brake = make_planner(config.with_changes(mppi={"brake_sample": False}),
-                            np.random.default_rng(seed))
-    no_brake._mean[:] = forward
-    no_brake.plan(PlannerState(START, forward), GOAL, wall)
-    np.testing.assert_allclose(no_brake._mean, np.tile(forward, (4, 1)))  # nothing better
+    np.testing.assert_allclose(planner._mean, np.tile((1.0 - rate) * FORWARD, (4, 1)))
+    no_brake, _, _ = _plan_at_the_close_wall(
+        config.with_changes(mppi={"brake_sample": False}), seed
+    )
+    np.testing.assert_allclose(no_brake._mean, np.tile(FORWARD, (4, 1)))  # nothing better
 
 
 def test_svgd_moves_every_sample_but_the_stop(seed):
     """SCP-MPPI at the same wall: after the SVGD transport the last sample is still theta = 0
     (its rollout is the free response of the measured velocity) and it is collision-free."""
     config = PlannerConfig(kind="scp_svgd").with_changes(cost={"goal_metric": "euclidean"})
-    planner = make_planner(config, np.random.default_rng(seed))
-    forward = np.array([1.5, 0.0, 0.0])
-    planner._mean[:] = forward
-    wall = CylinderDistance(np.array([[2.0, east, 0.2] for east in np.arange(-6.0, 6.01, 0.3)]))
-    state = PlannerState(START, forward)
-    result = planner.plan(state, GOAL, wall)
+    planner, state, result = _plan_at_the_close_wall(config, seed)
     stop_path = planner._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s)
     np.testing.assert_allclose(result.samples_path_ned_m[-1], stop_path, atol=1e-12)
-    assert np.all(wall.distance(stop_path[1:]) > config.cost.collision_distance_m)
-    moved = result.samples_path_ned_m[:-1, -1] - (stop_path[-1] + 7.5 * forward)
+    assert np.all(CLOSE_WALL.distance(stop_path[1:]) > config.cost.collision_distance_m)
+    moved = result.samples_path_ned_m[:-1, -1] - (stop_path[-1] + 7.5 * FORWARD)
     assert np.abs(moved).max() > 0.1  # the others were sampled and transported
 
 
