@@ -16,14 +16,13 @@ import argparse
 import dataclasses
 import logging
 import math
-import signal
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from sim_bridge.faults import FaultConfigError, FaultParams
+from sim_bridge.physics.faults import FaultConfigError, FaultParams
+from sim_bridge.signals import install_stop
 from sim_bridge.world_cli import add_world_parser, run_world
 
 log = logging.getLogger("sim_bridge")
@@ -149,25 +148,15 @@ def _fault_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         parser.error(str(exc))
 
 
-def install_stop(stop: Callable[[], None]) -> None:
-    """SIGINT and SIGTERM end the run loop cleanly (so the record is written), even when the
-    parent started us with SIGINT ignored (a background job of a non-interactive shell)."""
-    def handler(signum: int, frame: object) -> None:
-        log.warning("signal %d: stopping", signum)
-        stop()
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-
-
 def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from sim_bridge.ardupilot import ArduPilot, ardupilot_params
-    from sim_bridge.bridge import Bridge, BridgeParams, Link, open_link
-    from sim_bridge.faults import Faults
-    from sim_bridge.lidar import LidarParams
-    from sim_bridge.px4 import Px4, px4_params
-    from sim_bridge.sim import SimParams, Simulation
-    from sim_bridge.vehicle import VehicleParams
-    from sim_bridge.world import WorldError, load_world
+    from sim_bridge.mavlink.ardupilot import ArduPilot, ardupilot_params
+    from sim_bridge.mavlink.bridge import Bridge, BridgeParams, Link, open_link
+    from sim_bridge.mavlink.px4 import Px4, px4_params
+    from sim_bridge.physics.faults import Faults
+    from sim_bridge.physics.lidar import LidarParams
+    from sim_bridge.physics.sim import SimParams, Simulation
+    from sim_bridge.physics.vehicle import VehicleParams
+    from sim_bridge.physics.world import WorldError, load_world
 
     if not args.connect:
         parser.error("--connect URL is required (e.g. udpout:127.0.0.1:14540)")
@@ -224,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "world":
             return run_world(args)
         if args.command == "proxy":
-            from sim_bridge.proxy import run_proxy
+            from sim_bridge.mavlink.proxy import run_proxy
             return run_proxy(args)
         return run_sim(args, parser)
     except FaultConfigError as exc:

@@ -13,8 +13,8 @@ import sys
 
 import numpy as np
 
-from sim_bridge.forest import ForestParams, free_path_exists, random_forest
-from sim_bridge.world import World, WorldError, load_world, save_world
+from sim_bridge.physics.forest import ForestParams, free_path_exists, random_forest
+from sim_bridge.physics.world import World, WorldError, load_world, save_world
 
 
 def add_world_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -31,9 +31,9 @@ from companion.perception import (
 )
 from companion.planner import PlannerConfig, PlannerState, make_planner
 from companion.supervisor.limits import LimitParams, clamp_velocity
-from sim_bridge.obstacle_distance import encode_obstacle_distance
-from sim_bridge.sim import SimParams, Simulation
-from sim_bridge.world import World
+from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.physics.sim import SimParams, Simulation
+from sim_bridge.physics.world import World
 
 log = logging.getLogger(__name__)
 

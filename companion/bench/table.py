@@ -44,7 +44,7 @@ THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 class Job:
     """One flight to run; picklable so it can cross into a worker process."""
 
-    world: Any  # sim_bridge.world.World
+    world: Any  # sim_bridge.physics.world.World
     method: Method
     trial: int
     seed: int
@@ -151,7 +151,8 @@ def select_methods(methods: dict[str, Method], names: Sequence[str] | None) -> d
 
 def resolve_worlds(names: Iterable[str], random_worlds: int, seed: int) -> list[Any]:
     """Presets / files, then ``random_worlds`` seeded random forests."""
-    from sim_bridge.world import WorldError, load_world, random_forest
+    from sim_bridge.physics.forest import random_forest
+    from sim_bridge.physics.world import WorldError, load_world
 
     worlds = []
     for name in names:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from companion.bench.episode import EpisodeParams, Method, episode_seeds, run_episode
-from sim_bridge.world import World
+from sim_bridge.physics.world import World
 
 TINY = World("tiny", np.array([[5.0, 0.3, 0.75], [9.0, -1.5, 0.75]]),
              np.array([0.0, 0.0, 1.5]), np.array([12.0, 0.0, 1.5]))

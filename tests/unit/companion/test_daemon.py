@@ -19,7 +19,7 @@ from companion.link.modes import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LOITE
 from companion.perception import ObstacleScan, Perception
 from companion.planner import PlannerConfig, PlanResult, make_planner
 from companion.supervisor import Mode, Setpoint, State, Supervisor, SupervisorParams
-from sim_bridge.lidar import LidarParams, cast_scan
+from sim_bridge.physics.lidar import LidarParams, cast_scan
 
 CYL = np.array([[4.0, 0.6, 0.5]])
 LIDAR = LidarParams(beams=72, range_max_m=10.0)

@@ -11,7 +11,7 @@ from companion.daemon import exit_code, guard_points_ne
 from companion.link import events as ev
 from companion.perception import ObstacleScan, scan_to_points_ne
 from companion.supervisor import Setpoint, State
-from sim_bridge.lidar import cast_scan
+from sim_bridge.physics.lidar import cast_scan
 from tests.unit.companion.test_daemon import CYL, LIDAR, Rig, status
 
 

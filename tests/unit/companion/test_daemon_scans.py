@@ -12,8 +12,8 @@ from companion.link.fake import FakeLink
 from companion.perception import Perception, scan_from_distance_sensor, scan_from_obstacle_distance
 from companion.planner import PlannerConfig, make_planner
 from companion.supervisor import Supervisor, SupervisorParams
-from sim_bridge.lidar import LidarParams, cast_scan
-from sim_bridge.obstacle_distance import encode_obstacle_distance
+from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.physics.lidar import LidarParams, cast_scan
 
 # one trunk behind-left of the vehicle: bearing ~225 deg FRD, in the third fine-mode message
 CYL = np.array([[-2.0, -2.0, 0.4]])

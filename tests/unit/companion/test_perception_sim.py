@@ -14,8 +14,8 @@ from companion.perception import (
     scan_from_obstacle_distance,
     scan_to_points_ne,
 )
-from sim_bridge.lidar import LidarParams, cast_scan
-from sim_bridge.obstacle_distance import encode_obstacle_distance
+from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.physics.lidar import LidarParams, cast_scan
 
 CYLINDERS = np.array([[4.0, 0.5, 0.4], [-3.0, 2.0, 0.3], [1.0, -5.0, 0.5], [6.0, 6.0, 0.35]])
 POS = np.array([0.5, 0.2, -2.0])

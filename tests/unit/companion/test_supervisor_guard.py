@@ -17,8 +17,8 @@ from companion.supervisor import (
     predicted_clearance_m,
     stop_distance_m,
 )
-from sim_bridge.lidar import LidarParams, cast_scan
-from sim_bridge.obstacle_distance import encode_obstacle_distance
+from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.physics.lidar import LidarParams, cast_scan
 from tests.unit.companion.observations import obs
 
 LIM = LimitParams()

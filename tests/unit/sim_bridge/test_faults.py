@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.faults import FaultConfigError, FaultParams, Faults
+from sim_bridge.physics.faults import FaultConfigError, FaultParams, Faults
 
 MAV = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
 

@@ -5,8 +5,8 @@ import argparse
 import numpy as np
 import pytest
 
-from sim_bridge.forest import ForestParams, free_path_exists, random_forest
-from sim_bridge.world import World, WorldError, load_world
+from sim_bridge.physics.forest import ForestParams, free_path_exists, random_forest
+from sim_bridge.physics.world import World, WorldError, load_world
 from sim_bridge.world_cli import add_world_parser, run_world
 
 

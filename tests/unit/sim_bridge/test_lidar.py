@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.lidar import LidarParams, cast_scan, ray_ranges
-from sim_bridge.world import load_world
+from sim_bridge.physics.lidar import LidarParams, cast_scan, ray_ranges
+from sim_bridge.physics.world import load_world
 
 P = LidarParams()
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge import ardupilot, px4
-from sim_bridge.sim import SimParams, Simulation
-from sim_bridge.vehicle import VehicleParams
-from sim_bridge.world import World
+from sim_bridge.mavlink import ardupilot, px4
+from sim_bridge.physics.sim import SimParams, Simulation
+from sim_bridge.physics.vehicle import VehicleParams
+from sim_bridge.physics.world import World
 
 DT = 0.01
 VEL_ONLY = 0x0DC7

@@ -4,8 +4,8 @@ reduction, special values, fine mode, and agreement with ArduPilot's decoding ru
 import numpy as np
 import pytest
 
-from sim_bridge.lidar import LidarParams, LidarScan, cast_scan
-from sim_bridge.obstacle_distance import UINT16_MAX, encode_obstacle_distance
+from sim_bridge.mavlink.obstacle_distance import UINT16_MAX, encode_obstacle_distance
+from sim_bridge.physics.lidar import LidarParams, LidarScan, cast_scan
 
 
 def _scan(bearings_deg, ranges_m, rmin=0.15, rmax=12.0):

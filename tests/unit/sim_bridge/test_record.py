@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from sim_bridge.record import FlightRecord
-from sim_bridge.world import World
+from sim_bridge.physics.record import FlightRecord
+from sim_bridge.physics.world import World
 
 WORLD = World("r", np.array([[5.0, 0.0, 1.0]]), np.array([0.0, 0.0, 1.0]),
               np.array([10.0, 0.0, 1.0]))

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.lidar import LidarParams, cast_scan
-from sim_bridge.sim import SimParams, Simulation
-from sim_bridge.vehicle import VehicleState
-from sim_bridge.world import World, load_world
+from sim_bridge.physics.lidar import LidarParams, cast_scan
+from sim_bridge.physics.sim import SimParams, Simulation
+from sim_bridge.physics.vehicle import VehicleState
+from sim_bridge.physics.world import World, load_world
 
 DT = 0.02
 

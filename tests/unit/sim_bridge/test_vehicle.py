@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.vehicle import Vehicle, VehicleParams, VehicleState, wrap_pi
+from sim_bridge.physics.vehicle import Vehicle, VehicleParams, VehicleState, wrap_pi
 
 DT = 0.02
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from sim_bridge.forest import free_path_exists
-from sim_bridge.world import World, WorldError, load_world, random_forest, save_world
+from sim_bridge.physics.forest import free_path_exists, random_forest
+from sim_bridge.physics.world import World, WorldError, load_world, save_world
 
 GOOD = """name: t
 cylinders:

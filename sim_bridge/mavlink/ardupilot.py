@@ -14,7 +14,7 @@ from typing import ClassVar
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.personality import (
+from sim_bridge.mavlink.personality import (
     MSG_ODOMETRY,
     MSG_SET_MODE,
     Autopilot,

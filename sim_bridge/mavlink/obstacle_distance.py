@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from sim_bridge.lidar import LidarScan
+from sim_bridge.physics.lidar import LidarScan
 
 UINT16_MAX = 65535
 DISTANCES_LEN = 72  # fixed array length of OBSTACLE_DISTANCE.distances

@@ -28,8 +28,8 @@ from typing import Any, ClassVar
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.sim import Simulation
-from sim_bridge.vehicle import VehicleState
+from sim_bridge.physics.sim import Simulation
+from sim_bridge.physics.vehicle import VehicleState
 
 log = logging.getLogger(__name__)
 

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.lidar import LidarParams, LidarScan, cast_scan
-from sim_bridge.record import FlightRecord
-from sim_bridge.vehicle import Vehicle, VehicleParams, VehicleState
-from sim_bridge.world import World
+from sim_bridge.physics.lidar import LidarParams, LidarScan, cast_scan
+from sim_bridge.physics.record import FlightRecord
+from sim_bridge.physics.vehicle import Vehicle, VehicleParams, VehicleState
+from sim_bridge.physics.world import World
 
 
 @dataclass(frozen=True)

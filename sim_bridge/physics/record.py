@@ -8,8 +8,8 @@ coarse dt) cannot pass through a trunk unseen; ``min_clearance_m`` is the minimu
 segments. A collision is counted once per contact episode (when contact begins).
 
 The record only observes; what a collision does to the vehicle is the caller's decision
-(:class:`sim_bridge.sim.Simulation` crashes it). It is also usable on its own, e.g. by a proxy
-that records a real autopilot's reported positions against a virtual forest.
+(:class:`sim_bridge.physics.sim.Simulation` crashes it). It is also usable on its own, e.g. by
+a proxy that records a real autopilot's reported positions against a virtual forest.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from sim_bridge.world import World
+from sim_bridge.physics.world import World
 
 
 @dataclass(frozen=True)

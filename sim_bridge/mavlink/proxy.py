@@ -29,11 +29,12 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.bridge import Link, open_link
-from sim_bridge.lidar import LidarParams, cast_scan
-from sim_bridge.obstacle_distance import encode_obstacle_distance
-from sim_bridge.record import FlightRecord
-from sim_bridge.world import World, WorldError, load_world
+from sim_bridge.mavlink.bridge import Link, open_link
+from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.physics.lidar import LidarParams, cast_scan
+from sim_bridge.physics.record import FlightRecord
+from sim_bridge.physics.world import World, WorldError, load_world
+from sim_bridge.signals import install_stop
 
 log = logging.getLogger(__name__)
 
@@ -168,8 +169,6 @@ def run_proxy(args: argparse.Namespace) -> int:
     params = ProxyParams(lidar_rate_hz=args.lidar_rate, lidar_sectors=args.lidar_sectors,
                          lidar_fine=args.lidar_fine)
     proxy = Proxy(world, ap, comp, params, LidarParams(), np.random.default_rng(args.seed))
-    from sim_bridge.cli import install_stop
-
     install_stop(proxy.stop)
     log.info("proxy world=%s autopilot=%s companion=%s", world.name, args.autopilot_url,
              args.companion_url)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from sim_bridge.world import World, WorldError
+from sim_bridge.physics.world import World, WorldError
 
 
 def free_path_exists(

@@ -27,10 +27,10 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.faults import Faults
-from sim_bridge.obstacle_distance import encode_obstacle_distance
-from sim_bridge.personality import Autopilot, Reply
-from sim_bridge.sim import Simulation
+from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.mavlink.personality import Autopilot, Reply
+from sim_bridge.physics.faults import Faults
+from sim_bridge.physics.sim import Simulation
 
 log = logging.getLogger(__name__)
 

@@ -16,8 +16,7 @@ Presets: ``load_world("forest_b")`` reads ``forest_b.yaml`` from the first of
 
 A non-editable install does not carry ``configs/``: set ``SCP_SIM_WORLDS_DIR`` or pass a path.
 
-``random_forest`` lives in :mod:`sim_bridge.forest` and is re-exported here lazily
-(forest imports this module, so an eager import would be circular).
+Random forests are made by :mod:`sim_bridge.physics.forest`, which builds on this module.
 """
 
 from __future__ import annotations
@@ -34,7 +33,7 @@ import yaml
 
 WORLD_KEYS = ("name", "cylinders", "start", "goal")
 WORLDS_DIR_ENV = "SCP_SIM_WORLDS_DIR"
-PACKAGE_WORLDS_DIR = Path(__file__).resolve().parent.parent / "configs" / "worlds"
+PACKAGE_WORLDS_DIR = Path(__file__).resolve().parents[2] / "configs" / "worlds"
 # Where a non-editable install puts the presets (pyproject data-files).
 INSTALLED_WORLDS_DIR = Path(sys.prefix) / "share" / "scp-companion" / "worlds"
 
@@ -259,11 +258,3 @@ def _fmt(v: float) -> str:
     # Always a decimal point and never an exponent: YAML 1.1 reads "1e-05" as a string.
     s = f"{float(v):.4f}".rstrip("0")
     return s + "0" if s.endswith(".") else s
-
-
-def __getattr__(name: str) -> Any:
-    if name == "random_forest":
-        from sim_bridge.forest import random_forest
-
-        return random_forest
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
