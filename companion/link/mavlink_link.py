@@ -58,6 +58,19 @@ def enum_name(enum: str, value: int) -> str:
     return entry.name if entry is not None else str(value)
 
 
+def _source(msg: object) -> tuple[int, int]:
+    """(sysid, compid) of a message; pymavlink leaves both 0 on a message whose id is not in
+    the dialect, so those are read from the frame itself (MAVLink 2: bytes 5-6, 1: 3-4)."""
+    if not msg.get_type().startswith("UNKNOWN_"):
+        return msg.get_srcSystem(), msg.get_srcComponent()
+    buf = msg.get_msgbuf()
+    if len(buf) >= 7 and buf[0] == mavlink.PROTOCOL_MARKER_V2:
+        return buf[5], buf[6]
+    if len(buf) >= 5 and buf[0] == mavlink.PROTOCOL_MARKER_V1:
+        return buf[3], buf[4]
+    return 0, 0
+
+
 def _yaw_from_quaternion(w: float, x: float, y: float, z: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
@@ -329,7 +342,7 @@ class MavlinkLink:
             self.counters["bad_data"] += 1
             return
         self.counters["messages"] += 1
-        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        sysid, compid = _source(msg)
         if sysid == self.our_sysid and compid == self.params.our_compid:
             return
         if not self._identified:
@@ -342,6 +355,10 @@ class MavlinkLink:
             compid != self.autopilot_compid and mtype not in SENSOR_MESSAGES
         ):
             self._reject_stranger(mtype, sysid, compid, now)
+            return
+        if mtype.startswith("UNKNOWN_"):
+            # a message id outside our dialect (PX4 sends 8, 380, 411, 436): not for us
+            self.counters["unknown_message_id"] += 1
             return
         handler = getattr(self, f"_on_{mtype.lower()}", None)
         if handler is None:
@@ -457,12 +474,16 @@ class MavlinkLink:
         return ev.LandedStateChanged(time_s=now, landed_state=landed)
 
     def _on_sys_status(self, msg: object, now: float) -> ev.Health:
+        """Pre-arm state from MAV_SYS_STATUS_PREARM_CHECK. ArduPilot marks the bit present and
+        reports it in health; PX4 never marks it present and sets it in health exactly when
+        the current mode can arm (src/modules/mavlink/streams/SYS_STATUS.hpp), so for PX4 the
+        health bit alone is the answer. Another autopilot without the present bit: unknown."""
         prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
-        armable = (
-            bool(msg.onboard_control_sensors_health & prearm)
-            if msg.onboard_control_sensors_present & prearm
-            else None
-        )
+        healthy = bool(msg.onboard_control_sensors_health & prearm)
+        if msg.onboard_control_sensors_present & prearm or self.autopilot_kind == "px4":
+            armable: bool | None = healthy
+        else:
+            armable = None
         return ev.Health(
             time_s=now,
             armable=armable,

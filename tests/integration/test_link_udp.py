@@ -307,3 +307,53 @@ def test_obstacle_distance_decoded_and_malformed_rejected(link, peer):
     assert len(scans) == 1
     assert scans[0].ranges_m[0] == pytest.approx(5.0)
     assert link.counters["rejected_obstacle_distance"] == 2
+
+
+def _sys_status(peer: Peer, present: int, health: int) -> None:
+    peer.conn.mav.sys_status_send(present, present, health, 100, 16000, -1, 99, 0, 0, 0, 0,
+                                  0, 0)
+
+
+@pytest.mark.parametrize("autopilot, present, health, armable", [
+    # PX4 never marks the pre-arm bit present, only healthy when the mode can arm
+    (mavlink.MAV_AUTOPILOT_PX4, 0x300402D, 0x3320C83F, True),
+    (mavlink.MAV_AUTOPILOT_PX4, 0x300402D, 0x2320C83F, False),
+    # ArduPilot marks it present and reports it in health
+    (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_SYS_STATUS_PREARM_CHECK, 0, False),
+    (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, mavlink.MAV_SYS_STATUS_PREARM_CHECK,
+     mavlink.MAV_SYS_STATUS_PREARM_CHECK, True),
+    (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, mavlink.MAV_SYS_STATUS_PREARM_CHECK, None),
+])
+def test_prearm_bit_read_as_each_autopilot_reports_it(port, autopilot, present, health, armable):
+    lk = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}"))
+    lk.open()
+    peer = Peer(port, autopilot=autopilot)
+    try:
+        contact(lk, peer)
+        _sys_status(peer, present, health)
+        healths = [e for e in pump(lk, 0.2, peer) if isinstance(e, ev.Health)]
+    finally:
+        peer.close()
+        lk.close()
+    assert healths and healths[-1].armable is armable
+
+
+def _unknown_frame(msgid: int, sysid: int, compid: int, payload: bytes = b"\x01\x02\x03") -> bytes:
+    """A MAVLink 2 frame with a message id outside the ardupilotmega dialect."""
+    header = bytes([mavlink.PROTOCOL_MARKER_V2, len(payload), 0, 0, 7, sysid, compid,
+                    msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16])
+    return header + payload + b"\x00\x00"
+
+
+def test_unknown_message_ids_from_the_autopilot_are_not_strangers(link, peer, port):
+    contact(link, peer)
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for msgid in (8, 380, 411, 436):
+            raw.sendto(_unknown_frame(msgid, 1, 1), ("127.0.0.1", port))
+        raw.sendto(_unknown_frame(411, 42, 1), ("127.0.0.1", port))
+        pump(link, 0.2, peer)
+    finally:
+        raw.close()
+    assert link.counters["unknown_message_id"] == 4
+    assert link.counters["rejected_stranger"] == 1
