@@ -100,7 +100,7 @@ class MavlinkLink:
         self.params = params
         self._clock = clock
         self._conn: mavutil.mavfile | None = None
-        self._boot = BootClock()
+        self._boot: dict[tuple[int, int], BootClock] = {}  # per sender: each has its own
         self._t0_s = clock()
         self.counters: Counter[str] = Counter()
         self.autopilot_sysid: int | None = params.autopilot_sysid
@@ -404,6 +404,12 @@ class MavlinkLink:
             )
 
     # ----------------------------------------------------------------- decoding
+    def _boot_clock(self, msg: object) -> BootClock:
+        """The boot clock of the message's sender: a LiDAR on its own component (or
+        ``scp-sim proxy``) counts time from its own start, not from the autopilot's boot, and
+        one shared estimate would make its scans look old (or the autopilot look rebooted)."""
+        return self._boot.setdefault(_source(msg), BootClock())
+
     def _on_heartbeat(self, msg: object, now: float) -> ev.VehicleStatus:
         kind = _AUTOPILOT_KIND.get(msg.autopilot, "other")
         return ev.VehicleStatus(
@@ -435,7 +441,7 @@ class MavlinkLink:
             self.counters["odometry_without_attitude"] += 1
             return None
         return ev.Odometry(
-            time_s=self._boot.from_ms(msg.time_boot_ms, now),
+            time_s=self._boot_clock(msg).from_ms(msg.time_boot_ms, now),
             pos_ned_m=(msg.x, msg.y, msg.z),
             vel_ned_m_s=(msg.vx, msg.vy, msg.vz),
             yaw_rad=self._attitude[1],
@@ -457,7 +463,7 @@ class MavlinkLink:
             raise ValueError(f"ODOMETRY child_frame_id {msg.child_frame_id} unsupported")
         self._last_odometry_msg_s = now
         return ev.Odometry(
-            time_s=self._boot.from_us(msg.time_usec, now),
+            time_s=self._boot_clock(msg).from_us(msg.time_usec, now),
             pos_ned_m=(msg.x, msg.y, msg.z),
             vel_ned_m_s=vel,
             yaw_rad=_yaw_from_quaternion(*q),
@@ -538,7 +544,7 @@ class MavlinkLink:
         from_obstacle_distance, _, rejected = self._perception()
         try:
             return from_obstacle_distance(
-                self._boot.from_us(msg.time_usec, now),
+                self._boot_clock(msg).from_us(msg.time_usec, now),
                 list(msg.distances),
                 msg.increment,
                 msg.increment_f,
@@ -556,7 +562,7 @@ class MavlinkLink:
         _, from_distance_sensor, rejected = self._perception()
         try:
             return from_distance_sensor(
-                self._boot.from_ms(msg.time_boot_ms, now),
+                self._boot_clock(msg).from_ms(msg.time_boot_ms, now),
                 msg.current_distance,
                 msg.min_distance,
                 msg.max_distance,

@@ -357,3 +357,27 @@ def test_unknown_message_ids_from_the_autopilot_are_not_strangers(link, peer, po
         raw.close()
     assert link.counters["unknown_message_id"] == 4
     assert link.counters["rejected_stranger"] == 1
+
+
+def test_a_sensor_on_its_own_component_keeps_its_own_clock(link, peer, port):
+    # scp-sim proxy (or a LiDAR behind mavlink-router) stamps scans with its own time since
+    # start, far from the autopilot's boot time: its scans must still be fresh
+    from companion.perception import ObstacleScan
+
+    contact(link, peer)
+    lidar = Peer(port, sysid=1, compid=158)
+    t0 = time.monotonic()
+    scans = []
+    try:
+        for _ in range(5):
+            since_s = time.monotonic() - t0  # both clocks advance with real time
+            peer.conn.mav.local_position_ned_send(int(100_000 + 1e3 * since_s), 0, 0, -1, 0, 0,
+                                                  0)
+            lidar.conn.mav.obstacle_distance_send(
+                int(2_000_000 + 1e6 * since_s), mavlink.MAV_DISTANCE_SENSOR_LASER, [500] * 72,
+                5, 20, 1200, 0.0, 0.0, mavlink.MAV_FRAME_BODY_FRD)
+            sent_s = time.monotonic()
+            scans = [e for e in pump(link, 0.05, peer, lidar) if isinstance(e, ObstacleScan)]
+    finally:
+        lidar.close()
+    assert scans and abs(scans[-1].time_s - sent_s) < 0.05
