@@ -14,12 +14,10 @@ from typing import ClassVar
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.mavlink.personality import (
+from sim_bridge.mavlink.autopilot import (
     MSG_ODOMETRY,
-    MSG_SET_MODE,
     Autopilot,
     AutopilotParams,
-    Reply,
     Setpoint,
 )
 
@@ -67,6 +65,7 @@ class ArduPilot(Autopilot):
     })
     default_intervals_s: ClassVar[dict[int, float]] = {mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0}
     refused_streams = frozenset({MSG_ODOMETRY})
+    acks_set_mode = True
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -93,9 +92,6 @@ class ArduPilot(Autopilot):
 
     def decode_set_mode(self, base_mode: int, custom_mode: int):
         return self.decode_mode(base_mode, float(custom_mode), 0.0)
-
-    def set_mode_ack(self, msg, result: int) -> list[Reply]:
-        return [self._ack(msg, MSG_SET_MODE, result)]
 
     def mode_after_takeoff(self) -> int:
         return GUIDED

@@ -27,8 +27,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim_bridge.mavlink import inbound, telemetry
+from sim_bridge.mavlink.autopilot import Autopilot, Reply
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
-from sim_bridge.mavlink.personality import Autopilot, Reply
 from sim_bridge.physics.faults import Faults
 from sim_bridge.physics.sim import Simulation
 
@@ -173,7 +174,7 @@ class Bridge:
                     ap.ignore("message_from_own_id", f"link={link.name} type={kind}")
                     continue
                 try:
-                    replies = ap.handle(msg, now_s)
+                    replies = inbound.handle(ap, msg, now_s)
                 except INPUT_ERRORS as exc:
                     ap.ignore("rejected_message", f"link={link.name} type={kind} error={exc}")
                     continue
@@ -188,7 +189,7 @@ class Bridge:
                 continue
             nxt = due + interval_s
             self._next_due[msg_id] = nxt if nxt > now_s else now_s + interval_s
-            msg = ap.build(msg_id, now_s)
+            msg = telemetry.build(ap, msg_id, now_s)
             if msg is None:
                 continue
             self._send(self.faults.odometry(msg, now_s), self.links, now_s, now_wall)

@@ -14,7 +14,7 @@ from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.mavlink.personality import MSG_ODOMETRY, Autopilot, AutopilotParams
+from sim_bridge.mavlink.autopilot import MSG_ODOMETRY, Autopilot, AutopilotParams
 
 POSCTL = (3, 0)
 ALTCTL = (2, 0)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.mavlink import ardupilot, px4
+from sim_bridge.mavlink import ardupilot, inbound, px4, telemetry
 from sim_bridge.physics.sim import SimParams, Simulation
 from sim_bridge.physics.vehicle import VehicleParams
 from sim_bridge.physics.world import World
@@ -27,7 +27,7 @@ def _make(kind):
     travel = kind == "ardupilot"
     sim = Simulation(_world(), SimParams(vehicle=VehicleParams(
         yaw_unset="travel" if travel else "hold"), start_in_air=False),
-        np.random.default_rng(0), yaw_rad=0.0)
+                     np.random.default_rng(0), yaw_rad=0.0)
     if kind == "px4":
         return px4.Px4(px4.px4_params(boot_time_s=0.5), sim)
     return ardupilot.ArduPilot(ardupilot.ardupilot_params(boot_time_s=0.5), sim)
@@ -41,7 +41,8 @@ def _msg(m):
 
 def _cmd(ap, command, *params, target=1):
     p = list(params) + [0.0] * (7 - len(params))
-    return ap.handle(_msg(GCS.command_long_encode(target, 1, command, 0, *p)), ap.sim.time_s)
+    return inbound.handle(ap, _msg(GCS.command_long_encode(target, 1, command, 0, *p)),
+                          ap.sim.time_s)
 
 
 def _ack(replies):
@@ -64,7 +65,7 @@ def _run(ap, seconds, every=None):
 def _vel_sp(ap, vn, ve, vd, mask=VEL_ONLY, frame=1, yaw_rate=0.0, target=1):
     m = GCS.set_position_target_local_ned_encode(0, target, 1, frame, mask, 0, 0, 0, vn, ve, vd,
                                                  0, 0, 0, 0, yaw_rate)
-    return ap.handle(_msg(m), ap.sim.time_s)
+    return inbound.handle(ap, _msg(m), ap.sim.time_s)
 
 
 def _airborne(ap, alt=2.0):
@@ -80,21 +81,21 @@ def _airborne(ap, alt=2.0):
 
 def test_px4_heartbeat_encoding_and_boot_health():
     ap = _make("px4")
-    hb = ap.build(0, 0.0)
+    hb = telemetry.build(ap, 0, 0.0)
     assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.type == mavlink.MAV_TYPE_QUADROTOR
     assert hb.custom_mode == (4 << 16) | (3 << 24)  # AUTO.LOITER
     assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    st = ap.build(1, 0.0)
+    st = telemetry.build(ap, 1, 0.0)
     assert not st.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
     assert _ack(_cmd(ap, 400, 1)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     _run(ap, 0.6)
-    st = ap.build(1, ap.sim.time_s)
+    st = telemetry.build(ap, 1, ap.sim.time_s)
     assert st.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
     assert st.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_SENSOR_GPS
     ack = _ack(_cmd(ap, 400, 1))
     assert ack.result == 0 and ack.target_system == 255 and ack.target_component == 190
-    assert ap.build(0, ap.sim.time_s).base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert telemetry.build(ap, 0, ap.sim.time_s).base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 
 def test_px4_offboard_needs_a_second_of_setpoints_then_fails_over():
@@ -105,7 +106,7 @@ def test_px4_offboard_needs_a_second_of_setpoints_then_fails_over():
     assert _ack(_cmd(ap, 176, 129, 6)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     _run(ap, 1.2, every=lambda i: i % 5 == 0 and _vel_sp(ap, 1.0, 0.0, 0.0))
     assert _ack(_cmd(ap, 176, 129, 6)).result == 0
-    assert ap.build(0, ap.sim.time_s).custom_mode == 6 << 16
+    assert telemetry.build(ap, 0, ap.sim.time_s).custom_mode == 6 << 16
     n0 = ap.sim.vehicle.pos_ned_m[0]
     _run(ap, 2.0, every=lambda i: i % 5 == 0 and _vel_sp(ap, 1.0, 0.0, 0.0))
     assert ap.sim.vehicle.pos_ned_m[0] - n0 > 1.2
@@ -128,13 +129,13 @@ def test_px4_rejects_frames_other_than_1_and_8_and_nan():
     # NaN in an ignored field is fine: position is masked out by 0x0DC7
     m = GCS.set_position_target_local_ned_encode(0, 1, 1, 1, VEL_ONLY, math.nan, math.nan,
                                                  math.nan, 0.5, 0, 0, 0, 0, 0, 0, 0)
-    ap.handle(_msg(m), ap.sim.time_s)
+    inbound.handle(ap, _msg(m), ap.sim.time_s)
     assert ap.setpoint is not None and ap.setpoint.vel_ned_m_s[0] == 0.5
 
 
 def test_ardupilot_guided_keeps_velocity_3s_then_brakes_and_faces_travel():
     ap = _make("ardupilot")
-    hb = ap.build(0, 0.0)
+    hb = telemetry.build(ap, 0, 0.0)
     assert hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0
     assert ap.intervals_s == {0: 1.0}  # nothing but HEARTBEAT until asked
     assert _ack(_cmd(ap, 511, 331, 100000)).result == mavlink.MAV_RESULT_DENIED
@@ -156,7 +157,7 @@ def test_ardupilot_unsupported_frame_means_stop_and_yaw_rate_controls_heading():
     ap = _make("ardupilot")
     _airborne(ap)
     _run(ap, 1.5, every=lambda i: i % 10 == 0 and _vel_sp(ap, 1.0, 0, 0, mask=VEL_YAW_RATE,
-                                                           yaw_rate=0.5))
+                                                          yaw_rate=0.5))
     v = ap.sim.vehicle
     assert v.vel_ned_m_s[0] > 0.8 and v.yaw_rad == pytest.approx(0.75, abs=0.1)
     _vel_sp(ap, 1.0, 0, 0, frame=12)
@@ -171,7 +172,7 @@ def test_ardupilot_takeoff_only_in_guided_and_set_mode_acked_as_11():
     _run(ap, 0.6)
     assert _ack(_cmd(ap, 400, 1)).result == 0
     assert _ack(_cmd(ap, 22, 0, 0, 0, 0, 0, 0, 2.0)).result == mavlink.MAV_RESULT_FAILED
-    replies = ap.handle(_msg(GCS.set_mode_encode(1, 1, ardupilot.GUIDED)), ap.sim.time_s)
+    replies = inbound.handle(ap, _msg(GCS.set_mode_encode(1, 1, ardupilot.GUIDED)), ap.sim.time_s)
     ack = _ack(replies)
     assert ack.command == 11 and ack.result == 0 and ap.mode == ardupilot.GUIDED
     assert _ack(_cmd(ap, 176, 1, 99)).result == mavlink.MAV_RESULT_UNSUPPORTED
@@ -198,31 +199,33 @@ def test_commands_for_other_systems_are_ignored_and_unknown_ones_unsupported():
 def test_px4_land_disarms_and_extended_sys_state():
     ap = _make("px4")
     _airborne(ap)
-    assert ap.build(245, ap.sim.time_s).landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
+    assert telemetry.build(ap, 245, ap.sim.time_s).landed_state == mavlink.MAV_LANDED_STATE_IN_AIR
     assert _ack(_cmd(ap, 400, 0)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED  # in air
     assert _ack(_cmd(ap, 21)).result == 0 and ap.mode == px4.LAND
     _run(ap, 6.0)
     assert not ap.armed
-    assert ap.build(245, ap.sim.time_s).landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+    on_ground = mavlink.MAV_LANDED_STATE_ON_GROUND
+    assert telemetry.build(ap, 245, ap.sim.time_s).landed_state == on_ground
 
 
 def test_command_int_and_request_data_stream():
     ap = _make("ardupilot")
     _run(ap, 0.6)
     m = GCS.command_int_encode(1, 1, 0, 176, 0, 0, 1, 4, 0, 0, 0, 0, 0.0)
-    assert _ack(ap.handle(_msg(m), ap.sim.time_s)).result == 0 and ap.mode == ardupilot.GUIDED
-    ap.handle(_msg(GCS.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 10,
-                                                  1)), ap.sim.time_s)
+    assert _ack(inbound.handle(ap, _msg(m), ap.sim.time_s)).result == 0
+    assert ap.mode == ardupilot.GUIDED
+    position = GCS.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 10, 1)
+    inbound.handle(ap, _msg(position), ap.sim.time_s)
     assert ap.intervals_s[32] == pytest.approx(0.1) and ap.intervals_s[33] == pytest.approx(0.1)
-    ap.handle(_msg(GCS.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0)),
-              ap.sim.time_s)
+    stop_all = GCS.request_data_stream_encode(1, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0)
+    inbound.handle(ap, _msg(stop_all), ap.sim.time_s)
     assert 32 not in ap.intervals_s and 0 in ap.intervals_s
 
 
 def test_px4_ignores_request_data_stream_and_honours_message_interval():
     ap = _make("px4")
     before = dict(ap.intervals_s)
-    ap.handle(_msg(GCS.request_data_stream_encode(1, 1, 0, 0, 0)), ap.sim.time_s)
+    inbound.handle(ap, _msg(GCS.request_data_stream_encode(1, 1, 0, 0, 0)), ap.sim.time_s)
     assert ap.intervals_s == before
     assert _ack(_cmd(ap, 511, 331, -1)).result == 0 and 331 not in ap.intervals_s
     assert _ack(_cmd(ap, 511, 331, 0)).result == 0 and ap.intervals_s[331] == pytest.approx(1 / 30)
@@ -231,7 +234,7 @@ def test_px4_ignores_request_data_stream_and_honours_message_interval():
 
 def test_global_position_is_home_plus_local_offset():
     ap = _make("px4")
-    lat, lon, alt_mm, rel_mm = ap.global_position(np.array([111.32, 0.0, -2.0]))
+    lat, lon, alt_mm, rel_mm = telemetry.global_position(ap, np.array([111.32, 0.0, -2.0]))
     assert lat - round(47.397742e7) == pytest.approx(10000, abs=5)  # 111.32 m north = 0.001 deg
     assert lon == round(8.545594e7) and rel_mm == 2000 and alt_mm == 490000
 
@@ -243,7 +246,7 @@ def test_pilot_throttle_up_takes_off_and_sticks_fly_in_alt_hold():
     assert _ack(_cmd(ap, 400, 1)).result == 0
 
     def stick(x, z):
-        ap.handle(_msg(GCS.manual_control_encode(1, x, 0, z, 0, 0)), ap.sim.time_s)
+        inbound.handle(ap, _msg(GCS.manual_control_encode(1, x, 0, z, 0, 0)), ap.sim.time_s)
 
     _run(ap, 3.0, every=lambda i: i % 10 == 0 and stick(0, 1000))
     assert ap.sim.vehicle.alt_m > 0.9
