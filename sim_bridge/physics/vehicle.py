@@ -1,14 +1,33 @@
 """A multirotor that tracks NED velocity setpoints the way a real one does: late and limited.
 
-The velocity follows the (speed-clamped) setpoint through a first-order lag ``tau_s`` whose
-per-step change is capped by ``accel_max_m_s2``, so the planner's point-mass model
-``x[t+1] = x[t] + u[t] dt`` is wrong in the way the paper describes: the vehicle overshoots
-turns and cannot stop on the spot. Ground is at down = 0 (altitude 0). Everything is driven by
-``dt_s``; there is no wall clock.
+Horizontally the setpoint goes through the structure of a multicopter's velocity loop, with
+the numbers fitted to real firmware (:mod:`sim_bridge.physics.vehicles`,
+docs/vehicle-model.md):
+
+1. a transport delay ``delay_s`` (link, estimator);
+2. optional reference shaping (``shape_tau_s`` > 0): the reference velocity approaches the
+   setpoint with time constant ``shape_tau_s``, its acceleration limited to
+   ``shape_accel_m_s2`` and its jerk to ``shape_jerk_m_s3`` (ArduPilot's position controller
+   shapes velocity commands like this; PX4's offboard velocity goes to the controller as is);
+3. a PI velocity controller with reference-acceleration feed-forward, its output an
+   acceleration demand limited to ``accel_max_m_s2`` (the tilt limit; the integrator stops
+   while saturated);
+4. the airframe: the acceleration follows the demand with lag ``accel_tau_s`` and linear drag
+   ``drag_1_s`` opposes the velocity, so a PI loop with a slow integrator (PX4) creeps toward
+   the setpoint and keeps drifting after a stop while its integrator unwinds.
+
+The planner's point-mass model ``x[t+1] = x[t] + u[t] dt`` is wrong in the way the paper
+describes: the vehicle overshoots turns and cannot stop on the spot. Vertically the velocity
+follows a first-order lag ``climb_tau_s``. Ground is at down = 0 (altitude 0). Everything is
+driven by ``dt_s`` (integrated in sub-steps of at most ``MAX_SUBSTEP_S``); there is no wall
+clock.
 
 States: LANDED (on the ground, motionless) -> takeoff() -> TAKING_OFF (climbs at
 ``climb_rate_m_s`` to the target altitude, ignoring velocity setpoints) -> FLYING (tracks
-setpoints; ``None`` means brake to a hover) -> land() -> LANDING (descends at
+setpoints; ``None`` means the autopilot holds by itself, as PX4 Hold / ArduCopter BRAKE do:
+its own position control brakes at ``hold_decel_m_s2`` and stays put, whatever the velocity
+loop's integrator held) ->
+land() -> LANDING (descends at
 ``land_rate_m_s``) -> LANDED once it touches the ground. A FLYING vehicle that descends onto
 the ground is LANDED too. crash() (the simulation calls it on a collision) -> CRASHED: the
 vehicle stops dead and ignores everything afterwards.
@@ -22,10 +41,13 @@ wrapped to (-pi, pi].
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
+
+MAX_SUBSTEP_S = 0.01
 
 
 class VehicleState(StrEnum):
@@ -40,11 +62,23 @@ class VehicleState(StrEnum):
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Vehicle response and limits (see module docstring)."""
+    """Vehicle response and limits (see module docstring). The defaults are PX4 SITL's SIH
+    quadcopter as fitted in docs/vehicle-model.md; ``sim_bridge.physics.vehicles`` holds the
+    fitted set of each firmware."""
 
-    tau_s: float = 0.3
-    accel_max_m_s2: float = 3.0
+    delay_s: float = 0.05
+    shape_tau_s: float = 0.0
+    shape_accel_m_s2: float = 10.0
+    shape_jerk_m_s3: float = 100.0
+    vel_p_1_s: float = 1.645
+    vel_i_1_s2: float = 0.387
+    accel_ff: float = 0.0
+    accel_tau_s: float = 0.121
+    accel_max_m_s2: float = 5.0
+    drag_1_s: float = 0.975
     speed_max_m_s: float = 5.0
+    climb_tau_s: float = 0.3
+    hold_decel_m_s2: float = 2.0
     climb_rate_max_m_s: float = 1.5
     yaw_rate_max_rad_s: float = 2.0
     yaw_tau_s: float = 0.3
@@ -54,19 +88,29 @@ class VehicleParams:
     land_rate_m_s: float = 0.7
     alt_tolerance_m: float = 0.05
 
+    _POSITIVE = ("shape_accel_m_s2", "shape_jerk_m_s3", "accel_tau_s", "accel_max_m_s2",
+                 "speed_max_m_s", "climb_tau_s", "climb_rate_max_m_s", "yaw_rate_max_rad_s",
+                 "yaw_tau_s", "radius_m", "climb_rate_m_s", "land_rate_m_s", "alt_tolerance_m",
+                 "vel_p_1_s", "hold_decel_m_s2")
+    _NON_NEGATIVE = ("delay_s", "shape_tau_s", "vel_i_1_s2", "accel_ff", "drag_1_s")
+
     def __post_init__(self) -> None:
-        for name in (
-            "tau_s", "accel_max_m_s2", "speed_max_m_s", "climb_rate_max_m_s",
-            "yaw_rate_max_rad_s", "yaw_tau_s", "radius_m", "climb_rate_m_s",
-            "land_rate_m_s", "alt_tolerance_m",
-        ):
+        for name in self._POSITIVE + self._NON_NEGATIVE:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise ValueError(f"{name} must be a number, got {v!r}")
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name} must be finite and > 0, got {v}")
+            if not math.isfinite(v) or v < 0.0 or (v == 0.0 and name in self._POSITIVE):
+                sign = "> 0" if name in self._POSITIVE else ">= 0"
+                raise ValueError(f"{name} must be finite and {sign}, got {v}")
+        if self.delay_s > 1.0:
+            raise ValueError(f"delay_s must be <= 1 s, got {self.delay_s}")
         if self.yaw_unset not in ("hold", "travel"):
             raise ValueError(f"yaw_unset must be 'hold' or 'travel', got {self.yaw_unset!r}")
+
+
+def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    n = float(np.hypot(v[0], v[1]))
+    return v * (limit / n) if n > limit else v
 
 
 def wrap_pi(angle_rad: float) -> float:
@@ -101,6 +145,18 @@ class Vehicle:
         self.yaw_rate_rad_s = 0.0
         self.state = VehicleState.FLYING if in_air else VehicleState.LANDED
         self._target_alt_m = -pos[2]
+        self._time_s = 0.0
+        self._pending: deque[tuple[float, np.ndarray]] = deque()  # delayed horizontal setpoints
+        self._sp_ne = np.zeros(2)  # the setpoint the controller sees now (after the delay)
+        self._holding = False  # the autopilot holds by itself (setpoint None)
+        self._reset_loop()
+
+    def _reset_loop(self) -> None:
+        """Controller and airframe states of the horizontal loop (all (2,), north/east)."""
+        self._ref_ne = self.vel_ned_m_s[:2].copy()
+        self._ref_acc_ne = np.zeros(2)
+        self._integral_ne = np.zeros(2)
+        self._acc_ne = np.zeros(2)
 
     @property
     def alt_m(self) -> float:
@@ -118,6 +174,8 @@ class Vehicle:
         if self.state is VehicleState.CRASHED:
             raise ValueError("cannot take off: the vehicle has crashed")
         self._target_alt_m = float(alt_m)
+        if self.state is VehicleState.LANDED:
+            self._reset_loop()
         self.state = VehicleState.TAKING_OFF
 
     def land(self) -> None:
@@ -130,6 +188,7 @@ class Vehicle:
         self.state = VehicleState.CRASHED
         self.vel_ned_m_s = np.zeros(3)
         self.yaw_rate_rad_s = 0.0
+        self._reset_loop()
 
     def step(
         self,
@@ -137,24 +196,71 @@ class Vehicle:
         vel_sp_ned_m_s: np.ndarray | None = None,
         yaw_rate_sp_rad_s: float | None = None,
     ) -> None:
-        """Advance dt_s. vel_sp_ned_m_s: (3,) or None (brake to hover); used only when FLYING."""
+        """Advance dt_s. vel_sp_ned_m_s: (3,) or None (brake); used only when FLYING."""
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
         if self.state in (VehicleState.CRASHED, VehicleState.LANDED):
             self.vel_ned_m_s = np.zeros(3)
             self.yaw_rate_rad_s = 0.0
+            self._time_s += dt_s
             return
-        p = self.params
         v_cmd = self._velocity_command(vel_sp_ned_m_s)  # (3,)
-        dv = (v_cmd - self.vel_ned_m_s) * (1.0 - math.exp(-dt_s / p.tau_s))
-        dv_max = p.accel_max_m_s2 * dt_s
-        dv_norm = float(np.linalg.norm(dv))
-        if dv_norm > dv_max:
-            dv *= dv_max / dv_norm
-        v_old = self.vel_ned_m_s
-        self.vel_ned_m_s = v_old + dv
-        self.pos_ned_m = self.pos_ned_m + 0.5 * (v_old + self.vel_ned_m_s) * dt_s
+        holding = vel_sp_ned_m_s is None and self.state is VehicleState.FLYING
+        if self._holding and not holding:
+            self._reset_loop()  # the velocity loop takes over from rest
+        self._holding = holding
+        if yaw_rate_sp_rad_s is not None and not math.isfinite(yaw_rate_sp_rad_s):
+            raise ValueError(f"yaw_rate_sp must be finite, got {yaw_rate_sp_rad_s}")
+        self._pending.append((self._time_s, v_cmd[:2].copy()))
+        n = max(1, math.ceil(dt_s / MAX_SUBSTEP_S - 1e-9))
+        h = dt_s / n
+        for _ in range(n):
+            self._substep(h, v_cmd[2])
+            if self.state in (VehicleState.CRASHED, VehicleState.LANDED):
+                break
         self._step_yaw(dt_s, yaw_rate_sp_rad_s)
+
+    def _substep(self, h: float, vz_cmd: float) -> None:
+        p = self.params
+        self._time_s += h
+        while self._pending and self._pending[0][0] <= self._time_s - p.delay_s + 1e-9:
+            self._sp_ne = self._pending.popleft()[1]
+        v_old = self.vel_ned_m_s.copy()
+        v_ne = v_old[:2]
+        if self._holding:
+            self._hold_substep(h, v_old, vz_cmd)
+            return
+        if p.shape_tau_s > 0.0:
+            want = _clip_norm((self._sp_ne - self._ref_ne) / p.shape_tau_s, p.shape_accel_m_s2)
+            self._ref_acc_ne = self._ref_acc_ne + _clip_norm(want - self._ref_acc_ne,
+                                                             p.shape_jerk_m_s3 * h)
+            self._ref_ne = self._ref_ne + self._ref_acc_ne * h
+        else:
+            self._ref_ne = self._sp_ne
+            self._ref_acc_ne = np.zeros(2)
+        err = self._ref_ne - v_ne
+        demand = (p.accel_ff * self._ref_acc_ne + p.vel_p_1_s * err
+                  + p.vel_i_1_s2 * self._integral_ne)
+        limited = _clip_norm(demand, p.accel_max_m_s2)
+        if limited is demand:  # not saturated: integrate (conditional anti-windup)
+            self._integral_ne = self._integral_ne + err * h
+        lag = 1.0 - math.exp(-h / p.accel_tau_s)
+        self._acc_ne = self._acc_ne + (limited - self._acc_ne) * lag
+        v_new = np.empty(3)
+        v_new[:2] = v_ne + (self._acc_ne - p.drag_1_s * v_ne) * h
+        v_new[2] = v_old[2] + (vz_cmd - v_old[2]) * (1.0 - math.exp(-h / p.climb_tau_s))
+        self.vel_ned_m_s = v_new
+        self.pos_ned_m = self.pos_ned_m + 0.5 * (v_old + v_new) * h
+        self._update_state()
+
+    def _hold_substep(self, h: float, v_old: np.ndarray, vz_cmd: float) -> None:
+        """The autopilot's own hold: brake at hold_decel_m_s2, then stay (horizontal)."""
+        p = self.params
+        v_new = v_old.copy()
+        v_new[:2] = v_old[:2] - _clip_norm(v_old[:2], p.hold_decel_m_s2 * h)
+        v_new[2] = v_old[2] + (vz_cmd - v_old[2]) * (1.0 - math.exp(-h / p.climb_tau_s))
+        self.vel_ned_m_s = v_new
+        self.pos_ned_m = self.pos_ned_m + 0.5 * (v_old + v_new) * h
         self._update_state()
 
     def _velocity_command(self, vel_sp_ned_m_s: np.ndarray | None) -> np.ndarray:
@@ -162,7 +268,8 @@ class Vehicle:
         if self.state is VehicleState.TAKING_OFF:
             # Altitude gain 1 / (4 tau) makes the climb critically damped through the lag.
             err_m = self._target_alt_m - self.alt_m
-            vz = -float(np.clip(err_m / (4.0 * p.tau_s), -p.climb_rate_m_s, p.climb_rate_m_s))
+            vz = -float(np.clip(err_m / (4.0 * p.climb_tau_s), -p.climb_rate_m_s,
+                                p.climb_rate_m_s))
             return np.array([0.0, 0.0, vz])
         if self.state is VehicleState.LANDING:
             return np.array([0.0, 0.0, p.land_rate_m_s])
@@ -172,17 +279,13 @@ class Vehicle:
         if sp.shape != (3,) or not np.isfinite(sp).all():
             raise ValueError(f"vel_sp_ned_m_s must be 3 finite numbers, got {vel_sp_ned_m_s!r}")
         sp = sp.copy()
-        h = float(np.hypot(sp[0], sp[1]))
-        if h > p.speed_max_m_s:
-            sp[:2] *= p.speed_max_m_s / h
+        sp[:2] = _clip_norm(sp[:2], p.speed_max_m_s)
         sp[2] = float(np.clip(sp[2], -p.climb_rate_max_m_s, p.climb_rate_max_m_s))
         return sp
 
     def _step_yaw(self, dt_s: float, yaw_rate_sp_rad_s: float | None) -> None:
         p = self.params
         if yaw_rate_sp_rad_s is not None:
-            if not math.isfinite(yaw_rate_sp_rad_s):
-                raise ValueError(f"yaw_rate_sp must be finite, got {yaw_rate_sp_rad_s}")
             rate = float(np.clip(yaw_rate_sp_rad_s, -p.yaw_rate_max_rad_s, p.yaw_rate_max_rad_s))
         elif p.yaw_unset == "travel" and math.hypot(*self.vel_ned_m_s[:2]) > 0.2:
             heading = math.atan2(self.vel_ned_m_s[1], self.vel_ned_m_s[0])
@@ -201,6 +304,7 @@ class Vehicle:
             self.state = VehicleState.LANDED
             self.vel_ned_m_s = np.zeros(3)
             self.yaw_rate_rad_s = 0.0
+            self._reset_loop()
         elif self.state is VehicleState.TAKING_OFF:
             self.pos_ned_m[2] = min(self.pos_ned_m[2], 0.0)
             if (abs(self._target_alt_m - self.alt_m) < p.alt_tolerance_m

@@ -8,8 +8,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.mavlink import ardupilot, inbound, px4, telemetry
+from sim_bridge.physics import vehicles
 from sim_bridge.physics.sim import SimParams, Simulation
-from sim_bridge.physics.vehicle import VehicleParams
 from sim_bridge.physics.world import World
 
 DT = 0.01
@@ -24,9 +24,7 @@ def _world():
 
 
 def _make(kind):
-    travel = kind == "ardupilot"
-    sim = Simulation(_world(), SimParams(vehicle=VehicleParams(
-        yaw_unset="travel" if travel else "hold"), start_in_air=False),
+    sim = Simulation(_world(), SimParams(vehicle=vehicles.BY_NAME[kind], start_in_air=False),
                      np.random.default_rng(0), yaw_rad=0.0)
     if kind == "px4":
         return px4.Px4(px4.px4_params(boot_time_s=0.5), sim)
@@ -109,7 +107,7 @@ def test_px4_offboard_needs_a_second_of_setpoints_then_fails_over():
     assert telemetry.build(ap, 0, ap.sim.time_s).custom_mode == 6 << 16
     n0 = ap.sim.vehicle.pos_ned_m[0]
     _run(ap, 2.0, every=lambda i: i % 5 == 0 and _vel_sp(ap, 1.0, 0.0, 0.0))
-    assert ap.sim.vehicle.pos_ned_m[0] - n0 > 1.2
+    assert ap.sim.vehicle.pos_ned_m[0] - n0 > 0.9  # PX4 SIH: ~80 % of 1 m/s after 1 s
     assert ap.mode == px4.OFFBOARD
     _run(ap, 0.9)
     assert ap.mode == px4.OFFBOARD  # holds the last setpoint within COM_OF_LOSS_T
