@@ -5,6 +5,7 @@
             [--lidar-sectors N] [--lidar-fine] [faults ...]
     scp-sim world --random --seed N --out FILE | --show NAME
     scp-sim proxy --world FILE --autopilot-url URL --companion-url URL [--record FILE]
+    scp-sim calibrate --firmware px4|arducopter --out DIR | --from-csv FILE --out DIR
 
 The only module that prints; wrong flags are argparse errors (exit 2), start-up problems a
 one-line message (exit 1).
@@ -23,6 +24,7 @@ import numpy as np
 
 from sim_bridge.physics.faults import FaultConfigError, FaultParams
 from sim_bridge.signals import install_stop
+from sim_bridge.sitl.calibrate import add_calibrate_parser, run_calibrate
 from sim_bridge.world_cli import add_world_parser, run_world
 
 log = logging.getLogger("sim_bridge")
@@ -75,11 +77,15 @@ def build_parser() -> argparse.ArgumentParser:
         prog="scp-sim",
         description="Simulated PX4 / ArduPilot multicopter in a cylinder forest over MAVLink 2.",
     )
-    sub = p.add_subparsers(dest="command", metavar="{world,proxy}")
+    sub = p.add_subparsers(dest="command", metavar="{world,proxy,calibrate}")
     add_world_parser(sub)
     _add_proxy_parser(sub)
+    add_calibrate_parser(sub)
     p.add_argument("--world", default="forest_b", help="world name or YAML path")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    p.add_argument("--vehicle", choices=["px4", "ardupilot", "ideal"],
+                   help="vehicle response: the set fitted to that firmware (default: the "
+                   "autopilot's own), or the ideal first-order vehicle of earlier versions")
     p.add_argument("--connect", metavar="URL",
                    help="companion link, e.g. udpout:127.0.0.1:14540, udpin:0.0.0.0:14540, "
                         "tcp:127.0.0.1:5760")
@@ -155,7 +161,7 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from sim_bridge.physics.faults import Faults
     from sim_bridge.physics.lidar import LidarParams
     from sim_bridge.physics.sim import SimParams, Simulation
-    from sim_bridge.physics.vehicle import VehicleParams
+    from sim_bridge.physics.vehicles import BY_NAME
     from sim_bridge.physics.world import WorldError, load_world
 
     if not args.connect:
@@ -167,7 +173,7 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         print(f"scp-sim: {exc}", file=sys.stderr)
         return 1
     px4 = args.autopilot == "px4"
-    vehicle = VehicleParams(yaw_unset="hold" if px4 else "travel")
+    vehicle = BY_NAME[args.vehicle or args.autopilot]
     sim = Simulation(world, SimParams(vehicle=vehicle, lidar=LidarParams(
         noise_std_m=args.lidar_noise), start_in_air=False),
         rng=np.random.default_rng(args.seed))
@@ -215,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "proxy":
             from sim_bridge.mavlink.proxy import run_proxy
             return run_proxy(args)
+        if args.command == "calibrate":
+            return run_calibrate(args)
         return run_sim(args, parser)
     except FaultConfigError as exc:
         print(f"scp-sim: {exc}", file=sys.stderr)

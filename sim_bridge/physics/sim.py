@@ -59,7 +59,8 @@ class Simulation:
             d = world.goal[:2] - world.start[:2]
             yaw_rad = math.atan2(d[1], d[0]) if np.any(d) else 0.0
         self.vehicle = Vehicle(
-            self.params.vehicle, world.start_ned_m, yaw_rad, in_air=self.params.start_in_air
+            self.params.vehicle, world.start_ned_m, yaw_rad, in_air=self.params.start_in_air,
+            rng=self.rng,
         )
         self.record = FlightRecord(
             world, self.params.vehicle.radius_m, self.params.goal_radius_m

@@ -16,6 +16,12 @@ docs/vehicle-model.md):
    ``drag_1_s`` opposes the velocity, so a PI loop with a slow integrator (PX4) creeps toward
    the setpoint and keeps drifting after a stop while its integrator unwinds.
 
+Optionally (``drift_m_s`` > 0) the position also moves with a drift the velocity does not
+show: a first-order Gauss-Markov process per horizontal axis (standard deviation
+``drift_m_s``, correlation time ``drift_tau_s``). PX4 SIH's estimate behaves so: its
+position wanders 0.26 m a second (median) from what its velocity integrates to, and a world
+anchored to that estimate (``scp-sim proxy``) sees the vehicle move that way.
+
 The planner's point-mass model ``x[t+1] = x[t] + u[t] dt`` is wrong in the way the paper
 describes: the vehicle overshoots turns and cannot stop on the spot. Vertically the velocity
 follows a first-order lag ``climb_tau_s``. Ground is at down = 0 (altitude 0). Everything is
@@ -66,19 +72,21 @@ class VehicleParams:
     quadcopter as fitted in docs/vehicle-model.md; ``sim_bridge.physics.vehicles`` holds the
     fitted set of each firmware."""
 
-    delay_s: float = 0.05
+    delay_s: float = 0.0502
     shape_tau_s: float = 0.0
     shape_accel_m_s2: float = 10.0
     shape_jerk_m_s3: float = 100.0
-    vel_p_1_s: float = 1.645
-    vel_i_1_s2: float = 0.387
+    vel_p_1_s: float = 1.5548
+    vel_i_1_s2: float = 0.3734
     accel_ff: float = 0.0
-    accel_tau_s: float = 0.121
+    accel_tau_s: float = 0.103
     accel_max_m_s2: float = 5.0
-    drag_1_s: float = 0.975
+    drag_1_s: float = 0.8708
     speed_max_m_s: float = 5.0
     climb_tau_s: float = 0.3
     hold_decel_m_s2: float = 2.0
+    drift_m_s: float = 0.0
+    drift_tau_s: float = 2.0
     climb_rate_max_m_s: float = 1.5
     yaw_rate_max_rad_s: float = 2.0
     yaw_tau_s: float = 0.3
@@ -91,8 +99,9 @@ class VehicleParams:
     _POSITIVE = ("shape_accel_m_s2", "shape_jerk_m_s3", "accel_tau_s", "accel_max_m_s2",
                  "speed_max_m_s", "climb_tau_s", "climb_rate_max_m_s", "yaw_rate_max_rad_s",
                  "yaw_tau_s", "radius_m", "climb_rate_m_s", "land_rate_m_s", "alt_tolerance_m",
-                 "vel_p_1_s", "hold_decel_m_s2")
-    _NON_NEGATIVE = ("delay_s", "shape_tau_s", "vel_i_1_s2", "accel_ff", "drag_1_s")
+                 "vel_p_1_s", "hold_decel_m_s2", "drift_tau_s")
+    _NON_NEGATIVE = ("delay_s", "shape_tau_s", "vel_i_1_s2", "accel_ff", "drag_1_s",
+                     "drift_m_s")
 
     def __post_init__(self) -> None:
         for name in self._POSITIVE + self._NON_NEGATIVE:
@@ -128,6 +137,7 @@ class Vehicle:
         pos_ned_m: np.ndarray,
         yaw_rad: float = 0.0,
         in_air: bool = True,
+        rng: np.random.Generator | None = None,
     ) -> None:
         pos = np.array(pos_ned_m, dtype=float)
         if pos.shape != (3,) or not np.isfinite(pos).all():
@@ -149,6 +159,8 @@ class Vehicle:
         self._pending: deque[tuple[float, np.ndarray]] = deque()  # delayed horizontal setpoints
         self._sp_ne = np.zeros(2)  # the setpoint the controller sees now (after the delay)
         self._holding = False  # the autopilot holds by itself (setpoint None)
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self.drift_ne_m_s = np.zeros(2)  # position motion the velocity does not show
         self._reset_loop()
 
     def _reset_loop(self) -> None:
@@ -251,6 +263,7 @@ class Vehicle:
         v_new[2] = v_old[2] + (vz_cmd - v_old[2]) * (1.0 - math.exp(-h / p.climb_tau_s))
         self.vel_ned_m_s = v_new
         self.pos_ned_m = self.pos_ned_m + 0.5 * (v_old + v_new) * h
+        self._drift(h)
         self._update_state()
 
     def _hold_substep(self, h: float, v_old: np.ndarray, vz_cmd: float) -> None:
@@ -261,7 +274,17 @@ class Vehicle:
         v_new[2] = v_old[2] + (vz_cmd - v_old[2]) * (1.0 - math.exp(-h / p.climb_tau_s))
         self.vel_ned_m_s = v_new
         self.pos_ned_m = self.pos_ned_m + 0.5 * (v_old + v_new) * h
+        self._drift(h)
         self._update_state()
+
+    def _drift(self, h: float) -> None:
+        p = self.params
+        if p.drift_m_s <= 0.0 or self.state is not VehicleState.FLYING:
+            return
+        a = math.exp(-h / p.drift_tau_s)
+        self.drift_ne_m_s = a * self.drift_ne_m_s + p.drift_m_s * math.sqrt(1 - a * a) * (
+            self._rng.standard_normal(2))
+        self.pos_ned_m[:2] += self.drift_ne_m_s * h
 
     def _velocity_command(self, vel_sp_ned_m_s: np.ndarray | None) -> np.ndarray:
         p = self.params
