@@ -1,9 +1,22 @@
 """The ArduPilot Copter personality: custom mode = Copter mode number, GUIDED rules.
 
 Modes simulated: STABILIZE 0 and ALT_HOLD 2 and LOITER 5 (pilot sticks), GUIDED 4 (external
-setpoints; takeoff happens in GUIDED), LAND 9, BRAKE 17. Streams nothing but HEARTBEAT until
-asked (SET_MESSAGE_INTERVAL or REQUEST_DATA_STREAM); refuses ODOMETRY. Refusals are FAILED, and
-a SET_MODE message is acknowledged with COMMAND_ACK command=11, as ArduPilot does.
+setpoints; takeoff happens in GUIDED), LAND 9, BRAKE 17. Refusals are FAILED, and a SET_MODE
+message is acknowledged with COMMAND_ACK command=11. What ArduCopter SITL (4.7-dev) does, and
+this copies (tests/conformance checks both):
+
+- Boot: HEARTBEAT with system_status BOOT for a few seconds, then STANDBY; the pre-arm checks
+  pass ~24 s after start (``prearm_time_s``: SYS_STATUS marks the pre-arm bit present and
+  reports it healthy), the EKF has an absolute position ~42 s after (``boot_time_s``;
+  EKF_STATUS_REPORT), LOCAL_POSITION_NED flows once the EKF has an origin (with the pre-arm
+  checks here), HOME_POSITION once home is set (a request before is ACCEPTED, unanswered).
+- Disarmed, every mode is accepted (GUIDED before the EKF is ready too); arming in a
+  position mode (GUIDED, LOITER, BRAKE) needs the position ("Arm: Need Position Estimate").
+- GUIDED keeps the last velocity for GUID_TIMEOUT (``guided_timeout_s``) and then brakes,
+  still in GUIDED; frames 1, 7, 8, 9 (anything else means "stop"); yaw and yaw rate ignored
+  -> nose into the direction of travel. base_mode always has manual input and stabilize.
+- Streams nothing but HEARTBEAT until asked (SET_MESSAGE_INTERVAL or REQUEST_DATA_STREAM);
+  refuses ODOMETRY (DENIED).
 """
 
 from __future__ import annotations
@@ -31,6 +44,8 @@ _POSITION_MODES = frozenset({GUIDED, LOITER, BRAKE})
 ARDUPILOT_HOME = {"home_lat_deg": -35.363261, "home_lon_deg": 149.165230,
                   "home_alt_amsl_m": 584.0}
 ARDUPILOT_BOOT_TIME_S = 40.0
+ARDUPILOT_PREARM_TIME_S = 22.0
+ARDUPILOT_INIT_TIME_S = 5.0  # system_status BOOT until then
 
 # REQUEST_DATA_STREAM groups (MAV_DATA_STREAM_*) -> message ids, as Copter's stream groups
 _STREAM_GROUPS = {
@@ -49,8 +64,10 @@ _EKF_READY = (mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_HORIZ | mavlink.EKF_VE
 
 
 def ardupilot_params(boot_time_s: float = ARDUPILOT_BOOT_TIME_S) -> AutopilotParams:
-    """ArduCopter SITL defaults: CMAC home, ~40 s until the EKF has an absolute position."""
-    return AutopilotParams(boot_time_s=boot_time_s, **ARDUPILOT_HOME)
+    """ArduCopter SITL defaults: CMAC home, pre-arm checks passing at 55 % of the ~40 s until
+    the EKF has an absolute position."""
+    prearm_s = boot_time_s * ARDUPILOT_PREARM_TIME_S / ARDUPILOT_BOOT_TIME_S
+    return AutopilotParams(boot_time_s=boot_time_s, prearm_time_s=prearm_s, **ARDUPILOT_HOME)
 
 
 class ArduPilot(Autopilot):
@@ -103,8 +120,10 @@ class ArduPilot(Autopilot):
         return mavlink.MAV_RESULT_FAILED
 
     def base_mode(self) -> int:
-        """As Copter's send_heartbeat: STABILIZE always, GUIDED for position modes, never AUTO."""
-        b = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        """As Copter's base_mode(): stabilize and manual input always, guided while the
+        position controller runs (position modes), never auto."""
+        b = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+             | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)
         if self.mode in _POSITION_MODES:
             b |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if self.armed:
@@ -112,7 +131,7 @@ class ArduPilot(Autopilot):
         return b
 
     def system_status(self) -> int:
-        if not self.booted:
+        if self.sim.time_s < min(ARDUPILOT_INIT_TIME_S, self.params.boot_time_s):
             return mavlink.MAV_STATE_BOOT
         landed = self.sim.vehicle.on_ground
         return mavlink.MAV_STATE_STANDBY if landed else mavlink.MAV_STATE_ACTIVE
@@ -121,9 +140,24 @@ class ArduPilot(Autopilot):
         return "EKF3 IMU0 is using GPS"
 
     def can_enter(self, mode, now_s: float) -> str | None:
-        if mode in _POSITION_MODES and not self.booted:
+        if self.armed and mode in _POSITION_MODES and not self.booted:
             return "requires position"
         return super().can_enter(mode, now_s)
+
+    def arming_refusal(self, now_s: float) -> str | None:
+        if not self.prearm_ok:
+            return "PreArm: EKF3 waiting for GPS config data"
+        if self.mode in _POSITION_MODES and not self.booted:
+            return "Arm: Need Position Estimate"
+        return super().arming_refusal(now_s)
+
+    def position_known(self) -> bool:
+        return self.prearm_ok  # LOCAL_POSITION_NED once the EKF has an origin
+
+    def request_unavailable_result(self, msg_id: int) -> int:
+        if msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+            return mavlink.MAV_RESULT_ACCEPTED
+        return super().request_unavailable_result(msg_id)
 
     def takeoff_alt(self, param7: float) -> float | None:
         if self.mode != GUIDED or not (math.isfinite(param7) and param7 > 0.0):

@@ -7,16 +7,11 @@ per physics step for the vehicle command (``control``), and encodes its telemetr
 seconds per message id). All times are simulation seconds since boot.
 
 Behaviour shared by both personalities lives in ``Autopilot``; ``Px4`` and ``ArduPilot``
-supply the mode tables, HEARTBEAT encoding, ACK codes and the offboard / guided rules that
-DESIGN.md section 3 records from real SITL:
-
-- PX4: OFFBOARD is refused (TEMPORARILY_REJECTED) unless setpoints have streamed for
-  ``offboard_warmup_s`` (gaps < ``stream_gap_s``); in OFFBOARD, ``offboard_loss_s``
-  (COM_OF_LOSS_T) without a setpoint fails over to Position mode; frames 1 and 8 only; streams
-  LOCAL_POSITION_NED, ODOMETRY and ATTITUDE by default; yaw not given -> holds heading.
-- ArduPilot: GUIDED keeps the last velocity for ``guided_timeout_s`` (GUID_TIMEOUT) then
-  brakes and holds; frames 1, 7, 8, 9 (anything else means "stop"); streams only HEARTBEAT
-  until asked; refuses ODOMETRY; yaw and yaw rate ignored -> nose into the direction of travel.
+supply the mode tables, HEARTBEAT encoding, ACK codes and the offboard / guided rules, each
+checked against the real SITL firmware by tests/conformance (the module docstrings of px4.py
+and ardupilot.py list them). Shared by both firmwares: any mode may be selected while
+disarmed (the arming checks catch what is not ready); arming waits for the pre-arm checks
+(``prearm_time_s``) and, in a position mode, for the position estimate (``boot_time_s``).
 """
 
 from __future__ import annotations
@@ -46,9 +41,9 @@ class AutopilotParams:
     home_lat_deg: float
     home_lon_deg: float
     home_alt_amsl_m: float
+    prearm_time_s: float | None = None  # pre-arm checks pass (None: at boot_time_s)
     takeoff_alt_m: float = 2.5
-    offboard_warmup_s: float = 1.0
-    stream_gap_s: float = 0.5
+    takeoff_spool_s: float = 0.0  # armed in the takeoff mode: climb this much later
     offboard_loss_s: float = 1.0
     guided_timeout_s: float = 3.0
     stick_timeout_s: float = 1.0
@@ -63,10 +58,13 @@ class AutopilotParams:
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if not math.isfinite(value):
+            if value is not None and not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value}")
         if self.boot_time_s < 0.0:
             raise ValueError(f"boot_time_s must be >= 0, got {self.boot_time_s}")
+        if self.prearm_time_s is not None and not 0.0 <= self.prearm_time_s <= self.boot_time_s:
+            raise ValueError(f"prearm_time_s must be in [0, boot_time_s], got "
+                             f"{self.prearm_time_s}")
         if self.takeoff_alt_m <= 0.0:
             raise ValueError(f"takeoff_alt_m must be > 0, got {self.takeoff_alt_m}")
 
@@ -131,6 +129,7 @@ class Autopilot:
     default_intervals_s: ClassVar[dict[int, float]] = {}
     refused_streams: frozenset[int] = frozenset()
     acks_set_mode = False  # answer the SET_MODE message with COMMAND_ACK command=11
+    prearm_present = True  # SYS_STATUS marks MAV_SYS_STATUS_PREARM_CHECK present
     # behaviour kinds a mode maps to: hold, pilot, external, takeoff, land
     needs_position = frozenset({"hold", "external", "takeoff", "land"})
 
@@ -144,15 +143,17 @@ class Autopilot:
         self.armed = False
         self.mode = self.initial_mode()
         self.setpoint: Setpoint | None = None
-        self.stream_start_s: float | None = None
         self.last_setpoint_s = -math.inf
         self.sticks = Sticks()
         self.landed_since_s: float | None = None
         self.counters = Counters()
         self.intervals_s: dict[int, float] = dict(self.default_intervals_s)
         self.home_ned_m = np.array([*sim.vehicle.pos_ned_m[:2], 0.0])
-        self.booted = False
+        self.booted = False  # the position estimate is ready (EKF / GPS)
+        self.prearm_ok = False  # the pre-arm checks pass
+        self.takeoff_at_s: float | None = None  # a spooling-up takeoff climbs at this time
         self.crash_reported = False
+        self.pending_takeoff_alt_m = params.takeoff_alt_m
         self.pending: list[Reply] = []
 
     # ----- personality hooks -------------------------------------------------------------
@@ -183,10 +184,34 @@ class Autopilot:
         raise NotImplementedError
 
     def can_enter(self, mode: Any, now_s: float) -> str | None:
-        """Why mode cannot be entered now, or None."""
-        if self.behaviour(mode) in self.needs_position and not self.booted:
+        """Why mode cannot be entered now, or None. Disarmed, every mode can."""
+        if self.armed and self.behaviour(mode) in self.needs_position and not self.booted:
             return "no position estimate yet"
         return None
+
+    def arming_refusal(self, now_s: float) -> str | None:
+        """Why arming is refused now (the text the autopilot sends), or None."""
+        if not self.prearm_ok:
+            return "PreArm: EKF / GPS not ready"
+        if self.behaviour(self.mode) in self.needs_position and not self.booted:
+            return "Arm: Need Position Estimate"
+        return None
+
+    def unknown_mode_result(self) -> int:
+        """ACK result for a mode number this autopilot does not have."""
+        return mavlink.MAV_RESULT_UNSUPPORTED
+
+    def request_unavailable_result(self, msg_id: int) -> int:
+        """ACK result for MAV_CMD_REQUEST_MESSAGE of a message it cannot send now."""
+        return mavlink.MAV_RESULT_DENIED
+
+    def interval_refused_result(self) -> int:
+        """ACK result for SET_MESSAGE_INTERVAL of a message it will not stream."""
+        return mavlink.MAV_RESULT_DENIED
+
+    def position_known(self) -> bool:
+        """Whether the local position (LOCAL_POSITION_NED, GLOBAL_POSITION_INT) is sent."""
+        return True
 
     def on_setpoint(self, sp: Setpoint) -> None:
         """Accept a validated setpoint (personality may refuse by not storing it)."""
@@ -205,9 +230,17 @@ class Autopilot:
     # ----- state -------------------------------------------------------------------------
     def update(self, now_s: float) -> None:
         """Boot progress, landing detection and auto-disarm, failsafes."""
+        prearm_s = self.params.prearm_time_s
+        if not self.prearm_ok and now_s >= (self.params.boot_time_s if prearm_s is None
+                                            else prearm_s):
+            self.prearm_ok = True
         if not self.booted and now_s >= self.params.boot_time_s:
             self.booted = True
             self.statustext(mavlink.MAV_SEVERITY_INFO, self.boot_text())
+        if self.takeoff_at_s is not None and now_s >= self.takeoff_at_s:
+            self.takeoff_at_s = None
+            if self.armed and self.behaviour(self.mode) == "takeoff":
+                self.sim.takeoff(self.pending_takeoff_alt_m)
         v = self.sim.vehicle
         if v.state is VehicleState.CRASHED and not self.crash_reported:
             self.crash_reported = True
@@ -223,7 +256,8 @@ class Autopilot:
             self.landed_since_s = None
         if v.state is VehicleState.FLYING and self.behaviour(self.mode) == "takeoff":
             self.set_mode(self.mode_after_takeoff(), "takeoff complete", now_s)
-        self.check_failsafes(now_s)
+        if self.armed:
+            self.check_failsafes(now_s)
 
     def boot_text(self) -> str:
         return "EKF ready, GPS 3D fix"
@@ -232,6 +266,9 @@ class Autopilot:
         if armed == self.armed:
             return
         self.armed = armed
+        if (armed and self.behaviour(self.mode) == "takeoff"
+                and self.sim.vehicle.on_ground):  # armed in the takeoff mode: it climbs
+            self.takeoff_at_s = self.sim.time_s + self.params.takeoff_spool_s
         log.warning("armed=%s reason=%s", armed, why)
         self.statustext(mavlink.MAV_SEVERITY_INFO, ("Armed" if armed else "Disarmed") + f" ({why})")
         self.sim.record.add_event(self.sim.time_s, "arm" if armed else "disarm", why)
@@ -320,6 +357,18 @@ class Autopilot:
     def enter_takeoff(self, now_s: float) -> None:
         raise NotImplementedError
 
+    def takeoff_command(self, param7: float, now_s: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF: armed on the ground, climb to the altitude param7 gives."""
+        alt = self.takeoff_alt(param7)
+        v = self.sim.vehicle
+        if alt is None or not self.armed or not v.on_ground or not self.booted:
+            log.warning("takeoff refused armed=%s state=%s alt=%s", self.armed, v.state.value,
+                        alt)
+            return self.result_refused()
+        self.sim.takeoff(alt)
+        self.enter_takeoff(now_s)
+        return mavlink.MAV_RESULT_ACCEPTED
+
     def streamable(self) -> frozenset[int]:
         r = mavlink
         return frozenset({
@@ -355,7 +404,7 @@ class Autopilot:
         return b
 
     def system_status(self) -> int:
-        if not self.booted:
+        if not self.prearm_ok:
             return mavlink.MAV_STATE_BOOT
         return mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
 

@@ -89,7 +89,7 @@ def command(ap: Autopilot, cmd: int, p: list[float], now_s: float) -> tuple[int,
         mode = ap.decode_mode(int(p[0]) if math.isfinite(p[0]) else 0, p[1], p[2])
         return _mode_command(ap, mode, now_s), []
     if cmd == r.MAV_CMD_NAV_TAKEOFF:
-        return _takeoff_command(ap, p[6], now_s), []
+        return ap.takeoff_command(p[6], now_s), []
     if cmd == r.MAV_CMD_NAV_LAND:
         if not ap.armed or ap.sim.vehicle.on_ground:
             return ap.result_refused(), []
@@ -98,9 +98,12 @@ def command(ap: Autopilot, cmd: int, p: list[float], now_s: float) -> tuple[int,
     if cmd == r.MAV_CMD_SET_MESSAGE_INTERVAL:
         return _interval_command(ap, p[0], p[1]), []
     if cmd == r.MAV_CMD_REQUEST_MESSAGE:
-        built = telemetry.build(ap, int(p[0]), now_s) if math.isfinite(p[0]) else None
-        return (r.MAV_RESULT_ACCEPTED, [built]) if built is not None else (
-            r.MAV_RESULT_DENIED, [])
+        if not math.isfinite(p[0]):
+            return r.MAV_RESULT_DENIED, []
+        built = telemetry.build(ap, int(p[0]), now_s)
+        if built is None:  # Copter acknowledges a HOME_POSITION it has not got yet
+            return ap.request_unavailable_result(int(p[0])), []
+        return r.MAV_RESULT_ACCEPTED, [built]
     if cmd == r.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
         return r.MAV_RESULT_ACCEPTED, [
             telemetry.build(ap, r.MAVLINK_MSG_ID_AUTOPILOT_VERSION, now_s)]
@@ -119,10 +122,8 @@ def _arm_command(ap: Autopilot, p: list[float], now_s: float) -> int:
     if p[0] == 1.0:
         if ap.armed:
             return mavlink.MAV_RESULT_ACCEPTED
-        why = None
-        if not ap.booted and not force:
-            why = "Arming denied: EKF / GPS not ready"
-        elif v.state is VehicleState.CRASHED:
+        why = None if force else ap.arming_refusal(now_s)
+        if v.state is VehicleState.CRASHED:
             why = "Arming denied: vehicle crashed"
         elif ap.behaviour(ap.mode) == "land":
             why = "Arming denied: in land mode"
@@ -143,7 +144,7 @@ def _arm_command(ap: Autopilot, p: list[float], now_s: float) -> int:
 
 def _mode_command(ap: Autopilot, mode: Any | None, now_s: float) -> int:
     if mode is None:
-        return mavlink.MAV_RESULT_UNSUPPORTED
+        return ap.unknown_mode_result()
     why = ap.can_enter(mode, now_s)
     if why is not None:
         ap.statustext(mavlink.MAV_SEVERITY_CRITICAL,
@@ -154,24 +155,13 @@ def _mode_command(ap: Autopilot, mode: Any | None, now_s: float) -> int:
     return mavlink.MAV_RESULT_ACCEPTED
 
 
-def _takeoff_command(ap: Autopilot, param7: float, now_s: float) -> int:
-    alt = ap.takeoff_alt(param7)
-    v = ap.sim.vehicle
-    if alt is None or not ap.armed or not v.on_ground or not ap.booted:
-        log.warning("takeoff refused armed=%s state=%s alt=%s", ap.armed, v.state.value, alt)
-        return ap.result_refused()
-    ap.sim.takeoff(alt)
-    ap.enter_takeoff(now_s)
-    return mavlink.MAV_RESULT_ACCEPTED
-
-
 def _interval_command(ap: Autopilot, msg_id: float, interval_us: float) -> int:
     if not (math.isfinite(msg_id) and math.isfinite(interval_us)):
         return mavlink.MAV_RESULT_DENIED
     mid = int(msg_id)
     if mid in ap.refused_streams or mid not in ap.streamable():
         log.warning("SET_MESSAGE_INTERVAL refused for message id %d", mid)
-        return mavlink.MAV_RESULT_DENIED
+        return ap.interval_refused_result()
     if interval_us < 0:
         ap.intervals_s.pop(mid, None)
     elif interval_us == 0:
@@ -236,8 +226,6 @@ def _handle_setpoint(ap: Autopilot, msg: Any, now_s: float) -> None:
     sp = _setpoint_from(ap, msg, now_s)
     if sp is None:
         return
-    if now_s - ap.last_setpoint_s > ap.params.stream_gap_s or ap.stream_start_s is None:
-        ap.stream_start_s = now_s
     ap.last_setpoint_s = now_s
     ap.on_setpoint(sp)
 

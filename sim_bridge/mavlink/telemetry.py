@@ -23,11 +23,8 @@ _HEALTH_ALWAYS = (
     | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
     | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
 )
-_HEALTH_AFTER_BOOT = (
-    mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS
-    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
-)
-
+_HEALTH_AFTER_BOOT = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS
+_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 def global_position(ap: Autopilot, pos_ned_m: np.ndarray) -> tuple[int, int, int, int]:
@@ -53,10 +50,15 @@ def build(ap: Autopilot, msg_id: int, now_s: float) -> Any | None:
                                        ap.base_mode(), ap.custom_mode(),
                                        ap.system_status())
     if msg_id == r.MAVLINK_MSG_ID_SYS_STATUS:
-        present = _HEALTH_ALWAYS | _HEALTH_AFTER_BOOT
-        health = _HEALTH_ALWAYS | (_HEALTH_AFTER_BOOT if ap.booted else 0)
+        # the pre-arm bit: ArduPilot marks it present, PX4 reports it in health only
+        present = _HEALTH_ALWAYS | _HEALTH_AFTER_BOOT | (_PREARM if ap.prearm_present else 0)
+        health = (_HEALTH_ALWAYS | (_HEALTH_AFTER_BOOT if ap.booted else 0)
+                  | (_PREARM if ap.prearm_ok else 0))
         return ap.mav.sys_status_encode(present, present, health, 250, 16000, 500, 90,
                                         0, 0, 0, 0, 0, 0)
+    if msg_id in (r.MAVLINK_MSG_ID_LOCAL_POSITION_NED, r.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) and (
+            not ap.position_known()):
+        return None
     if msg_id == r.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
         return ap.mav.local_position_ned_encode(t_ms, *pos.tolist(), *vel.tolist())
     if msg_id == r.MAVLINK_MSG_ID_ATTITUDE:

@@ -94,7 +94,7 @@ def test_fly_a_leg_against_scp_sim(kind):
         run_until(ap, rec, lambda: time.monotonic() >= t_end, 4.0, "velocity leg",
                   vel_ned_m_s=(-1.0, 0.0, 0.0))   # south: forest_a has no trunk there
         moved = rec.odometry.pos_ned_m - start
-        assert moved[0] < -0.8, moved                     # ~2 m south at 1 m/s, minus lag
+        assert moved[0] < -0.6, moved  # 2 s south at 1 m/s: ArduCopter's shaping eats ~1.2 m
         assert abs(moved[1]) < 0.3 and abs(moved[2]) < 0.3, moved
         assert rec.odometry.vel_ned_m_s[0] < -0.5
         assert rec.scans > 5

@@ -1,6 +1,8 @@
 """Autopilot personalities in-process (no sockets): HEARTBEAT encoding, ACK results, PX4
-offboard warm-up and loss failsafe, ArduPilot GUIDED 3 s timeout, frames, NaN setpoints."""
+offboard recency rule and loss failsafe, modes while disarmed, takeoff, ArduPilot GUIDED 3 s
+timeout, frames, NaN setpoints. tests/conformance holds the same facts against firmware."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -24,7 +26,9 @@ def _world():
 
 
 def _make(kind):
-    sim = Simulation(_world(), SimParams(vehicle=vehicles.BY_NAME[kind], start_in_air=False),
+    # the fitted vehicle without the estimate's drift: these tests measure positions
+    vehicle = dataclasses.replace(vehicles.BY_NAME[kind], drift_m_s=0.0)
+    sim = Simulation(_world(), SimParams(vehicle=vehicle, start_in_air=False),
                      np.random.default_rng(0), yaw_rad=0.0)
     if kind == "px4":
         return px4.Px4(px4.px4_params(boot_time_s=0.5), sim)
@@ -96,13 +100,13 @@ def test_px4_heartbeat_encoding_and_boot_health():
     assert telemetry.build(ap, 0, ap.sim.time_s).base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 
-def test_px4_offboard_needs_a_second_of_setpoints_then_fails_over():
+def test_px4_offboard_needs_a_fresh_setpoint_then_fails_over():
     ap = _make("px4")
     _airborne(ap)
     assert ap.mode == px4.HOLD
-    _vel_sp(ap, 1.0, 0, 0)
+    _run(ap, 1.1)  # armed, no setpoint for longer than COM_OF_LOSS_T
     assert _ack(_cmd(ap, 176, 129, 6)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-    _run(ap, 1.2, every=lambda i: i % 5 == 0 and _vel_sp(ap, 1.0, 0.0, 0.0))
+    _vel_sp(ap, 1.0, 0, 0)  # one setpoint, then the mode at once (MAVSDK's flow)
     assert _ack(_cmd(ap, 176, 129, 6)).result == 0
     assert telemetry.build(ap, 0, ap.sim.time_s).custom_mode == 6 << 16
     n0 = ap.sim.vehicle.pos_ned_m[0]
@@ -115,6 +119,23 @@ def test_px4_offboard_needs_a_second_of_setpoints_then_fails_over():
     assert ap.mode == px4.POSCTL
     _run(ap, 2.0)
     assert np.linalg.norm(ap.sim.vehicle.vel_ned_m_s) < 0.05
+
+
+def test_px4_any_mode_while_disarmed_and_takeoff_selects_takeoff():
+    ap = _make("px4")
+    _run(ap, 0.6)
+    assert _ack(_cmd(ap, 176, 1, 6)).result == 0 and ap.mode == px4.OFFBOARD  # no setpoint
+    assert _ack(_cmd(ap, 176, 1, 77)).result == 0 and ap.mode == px4.OFFBOARD  # unknown: as is
+    assert _ack(_cmd(ap, 22, math.nan, 0, 0, math.nan, math.nan, math.nan,
+                     488.0 + 2.0)).result == 0
+    assert ap.mode == px4.TAKEOFF and ap.sim.vehicle.on_ground
+    assert _ack(_cmd(ap, 400, 1)).result == 0
+    _run(ap, px4.PX4_TAKEOFF_SPOOL_S - 0.2)
+    assert ap.sim.vehicle.on_ground  # spooling up
+    _run(ap, 6.0)
+    assert ap.mode == px4.HOLD and ap.sim.vehicle.alt_m == pytest.approx(2.0, abs=0.1)
+    # in the air without sticks, POSCTL is refused
+    assert _ack(_cmd(ap, 176, 129, 3)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 
 
 def test_px4_rejects_frames_other_than_1_and_8_and_nan():
@@ -166,7 +187,10 @@ def test_ardupilot_unsupported_frame_means_stop_and_yaw_rate_controls_heading():
 
 def test_ardupilot_takeoff_only_in_guided_and_set_mode_acked_as_11():
     ap = _make("ardupilot")
-    assert _ack(_cmd(ap, 176, 1, ardupilot.GUIDED)).result == mavlink.MAV_RESULT_FAILED  # no EKF
+    # disarmed, any mode; arming in GUIDED waits for the position estimate
+    assert _ack(_cmd(ap, 176, 1, ardupilot.GUIDED)).result == 0
+    assert _ack(_cmd(ap, 400, 1)).result == mavlink.MAV_RESULT_FAILED  # no EKF
+    assert _ack(_cmd(ap, 176, 1, ardupilot.STABILIZE)).result == 0
     _run(ap, 0.6)
     assert _ack(_cmd(ap, 400, 1)).result == 0
     assert _ack(_cmd(ap, 22, 0, 0, 0, 0, 0, 0, 2.0)).result == mavlink.MAV_RESULT_FAILED
@@ -227,7 +251,8 @@ def test_px4_ignores_request_data_stream_and_honours_message_interval():
     assert ap.intervals_s == before
     assert _ack(_cmd(ap, 511, 331, -1)).result == 0 and 331 not in ap.intervals_s
     assert _ack(_cmd(ap, 511, 331, 0)).result == 0 and ap.intervals_s[331] == pytest.approx(1 / 30)
-    assert _ack(_cmd(ap, 511, 24, 100000)).result == mavlink.MAV_RESULT_DENIED  # not simulated
+    assert _ack(_cmd(ap, 511, 24, 100000)).result == mavlink.MAV_RESULT_FAILED  # not simulated
+    assert _ack(_cmd(ap, 511, 0, 100000)).result == mavlink.MAV_RESULT_FAILED  # HEARTBEAT
 
 
 def test_global_position_is_home_plus_local_offset():
