@@ -117,6 +117,8 @@ class MavlinkLink:
         self._landed: str | None = None
         self._home_seen = False
         self._next_home_request_s = -math.inf
+        self._next_heartbeat_poll_s = -math.inf
+        self._own_requests = 0  # REQUEST_MESSAGEs of the link's own, their ACKs not passed on
         self._next_stranger_log_s = -math.inf
         self._reader: Callable[[mavutil.mavfile], list | None] = self._read_stream
         self._scan_codec: tuple[Callable, Callable, type[Exception]] | None = None
@@ -254,6 +256,7 @@ class MavlinkLink:
                 False, f"no heartbeat for {self.params.link_timeout_s:g} s", out
             )
         self._request_home(now)
+        self._poll_heartbeat(now)
         if self._conn is not None and now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + 1.0 / self.params.heartbeat_hz
             self._send(
@@ -265,14 +268,28 @@ class MavlinkLink:
                 mavlink.MAV_STATE_ACTIVE,
             )
 
+    def _poll_heartbeat(self, now: float) -> None:
+        """PX4 keeps HEARTBEAT at 1 Hz (it answers SET_MESSAGE_INTERVAL for it FAILED) but
+        sends one at once on MAV_CMD_REQUEST_MESSAGE (both measured on PX4 SITL): ask at
+        heartbeat_request_hz, so a pilot's mode change is seen within one period."""
+        hz = self.params.heartbeat_request_hz
+        if (not self._connected or self.autopilot_kind != "px4" or hz <= 0.0
+                or now < self._next_heartbeat_poll_s):
+            return
+        self._next_heartbeat_poll_s = now + 1.0 / hz
+        if self.send_command_long(mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                  (mavlink.MAVLINK_MSG_ID_HEARTBEAT,)):
+            self._own_requests += 1
+
     def _request_home(self, now: float) -> None:
         """HOME_POSITION once per connection, asked again every HOME_REQUEST_INTERVAL_S
         until it arrives (an autopilot still booting refuses)."""
         if self._connected and not self._home_seen and now >= self._next_home_request_s:
             self._next_home_request_s = now + HOME_REQUEST_INTERVAL_S
-            self.send_command_long(
+            if self.send_command_long(
                 mavlink.MAV_CMD_REQUEST_MESSAGE, (mavlink.MAVLINK_MSG_ID_HOME_POSITION,)
-            )
+            ):
+                self._own_requests += 1
 
     def _drain(self, out: list) -> None:
         for _ in range(MAX_MESSAGES_PER_POLL):
@@ -515,6 +532,9 @@ class MavlinkLink:
         target_comp = getattr(msg, "target_component", 0)
         if target_sys not in (0, self.our_sysid) or target_comp not in (0, self.params.our_compid):
             return None
+        if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE and self._own_requests > 0:
+            self._own_requests -= 1  # our HEARTBEAT / HOME_POSITION polls: nobody waits
+            return None
         return ev.CommandAck(
             time_s=now,
             command=msg.command,
@@ -591,15 +611,17 @@ class MavlinkLink:
         """SET_MESSAGE_INTERVAL for what the planner and supervisor need; HOME_POSITION once.
 
         HEARTBEAT carries the mode; at its default 1 Hz a pilot takeover would be seen up to a
-        second late, so it is asked for faster too (PX4 and ArduPilot honour this)."""
+        second late, so it is asked for faster too: ArduPilot honours the interval, PX4 does
+        not (it is polled instead, ``_poll_heartbeat``)."""
         p = self.params
         rates = {
-            mavlink.MAVLINK_MSG_ID_HEARTBEAT: p.heartbeat_request_hz,
             mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: p.local_position_hz,
             mavlink.MAVLINK_MSG_ID_ATTITUDE: p.attitude_hz,
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: p.extended_sys_state_hz,
             mavlink.MAVLINK_MSG_ID_SYS_STATUS: p.sys_status_hz,
         }
+        if self.autopilot_kind != "px4":
+            rates[mavlink.MAVLINK_MSG_ID_HEARTBEAT] = p.heartbeat_request_hz
         if self.autopilot_kind == "ardupilot":
             rates[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = p.ekf_status_hz
         for msg_id, rate_hz in rates.items():

@@ -129,28 +129,52 @@ def test_message_intervals_requested_on_contact(link, peer):
     assert mavlink.MAVLINK_MSG_ID_ATTITUDE in intervals
     assert mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE in intervals
     assert mavlink.MAVLINK_MSG_ID_SYS_STATUS in intervals
-    # the mode arrives in HEARTBEAT: 10 Hz so a pilot takeover is seen within 0.1 s
-    assert intervals[mavlink.MAVLINK_MSG_ID_HEARTBEAT] == pytest.approx(1e6 / 10)
+    # PX4 refuses a HEARTBEAT interval: its HEARTBEAT is polled instead (below)
+    assert mavlink.MAVLINK_MSG_ID_HEARTBEAT not in intervals
     assert all(c.target_system == 1 and c.target_component == 1 for c in cmds)
 
 
-def test_heartbeat_request_rate_from_params_and_zero_means_do_not_ask(port):
-    intervals = {}
-    for rate_hz in (25.0, 0.0):
-        lk = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}", heartbeat_request_hz=rate_hz))
-        pr = Peer(port)
-        lk.open()
-        try:
-            contact(lk, pr)
-            pump(lk, 0.2, pr)
-            intervals[rate_hz] = {int(c.param1): c.param2 for c in pr.got("COMMAND_LONG")
-                                  if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL}
-        finally:
-            lk.close()
-            pr.close()
-    assert intervals[25.0][mavlink.MAVLINK_MSG_ID_HEARTBEAT] == pytest.approx(1e6 / 25)
-    assert mavlink.MAVLINK_MSG_ID_HEARTBEAT not in intervals[0.0]
-    assert mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED in intervals[0.0]
+def _heartbeat_asks(port, autopilot, rate_hz, seconds=0.5):
+    """(interval requested for HEARTBEAT or None, REQUEST_MESSAGE(HEARTBEAT) polls seen)."""
+    lk = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}", heartbeat_request_hz=rate_hz))
+    pr = Peer(port, autopilot=autopilot)
+    lk.open()
+    try:
+        contact(lk, pr)
+        pump(lk, seconds, pr)
+        cmds = pr.got("COMMAND_LONG")
+    finally:
+        lk.close()
+        pr.close()
+    heartbeat = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+    interval = [c.param2 for c in cmds if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+                and int(c.param1) == heartbeat]
+    polls = [c for c in cmds if c.command == mavlink.MAV_CMD_REQUEST_MESSAGE
+             and int(c.param1) == heartbeat]
+    return (interval[0] if interval else None), len(polls)
+
+
+def test_heartbeat_asked_as_each_autopilot_answers_and_zero_means_do_not_ask(port):
+    # ArduPilot honours SET_MESSAGE_INTERVAL for HEARTBEAT
+    assert _heartbeat_asks(port, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 25.0) == (
+        pytest.approx(1e6 / 25), 0)
+    assert _heartbeat_asks(port, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0.0) == (None, 0)
+    # PX4 answers it FAILED but sends one HEARTBEAT per MAV_CMD_REQUEST_MESSAGE: polled
+    interval, polls = _heartbeat_asks(port, mavlink.MAV_AUTOPILOT_PX4, 25.0)
+    assert interval is None and 8 <= polls <= 16  # 25 Hz over ~0.5 s
+    assert _heartbeat_asks(port, mavlink.MAV_AUTOPILOT_PX4, 0.0) == (None, 0)
+
+
+def test_acks_of_the_links_own_polls_are_not_passed_on(link, peer):
+    contact(link, peer)
+    pump(link, 0.3, peer)
+    polls = [c for c in peer.got("COMMAND_LONG") if c.command == mavlink.MAV_CMD_REQUEST_MESSAGE]
+    assert polls
+    for _ in polls:
+        peer.conn.mav.command_ack_send(mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 1, 196)
+    peer.conn.mav.command_ack_send(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 1, 196)
+    acks = [e for e in pump(link, 0.2, peer) if isinstance(e, ev.CommandAck)]
+    assert [a.command for a in acks] == [mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
 
 
 def test_odometry_from_local_position_and_attitude(link, peer):
@@ -259,10 +283,10 @@ def test_link_lost_then_back_re_requests_streams(link, peer):
     assert len(back) == 1 and back[0].connected
     pump(link, 0.2, peer)
     assert len(peer.got("COMMAND_LONG")) >= 2 * n_requests
-    heartbeat_requests = [c for c in peer.got("COMMAND_LONG")
-                          if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
-                          and int(c.param1) == mavlink.MAVLINK_MSG_ID_HEARTBEAT]
-    assert len(heartbeat_requests) == 2   # asked again after the link came back
+    position_requests = [c for c in peer.got("COMMAND_LONG")
+                         if c.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+                         and int(c.param1) == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED]
+    assert len(position_requests) == 2   # asked again after the link came back
 
 
 def test_command_ack_and_sending(link, peer):

@@ -78,6 +78,15 @@ def test_boot_clock_uses_least_delay_and_handles_reboot():
     assert clock.from_ms(math.nan, arrival_s=62.0) == 62.0
 
 
+def test_boot_clock_follows_an_autopilot_clock_that_runs_slow():
+    # PX4 SITL's clock ran 1.6 % slow: over 60 s an all-time minimum would be 1 s behind
+    clock = BootClock()
+    for i in range(1800):  # 30 Hz for 60 s, 20 ms transport delay
+        arrival_s = 100.0 + i / 30.0
+        stamped = clock.from_ms(1000.0 * (i / 30.0) / 1.016, arrival_s + 0.02)
+    assert arrival_s + 0.02 - stamped < 0.1
+
+
 def test_serial_url_parsing_and_url_validation():
     assert parse_serial_url("/dev/ttyAMA0,921600") == ("/dev/ttyAMA0", 921600)
     assert parse_serial_url("/dev/ttyUSB0") == ("/dev/ttyUSB0", 57600)
