@@ -36,6 +36,7 @@ from companion.perception import (
     scan_to_points_ne,
 )
 from companion.planner import ScanDistanceField
+from companion.planner.loop import LoopModel, LoopObserver
 from companion.planner.types import PlannerState, PlanResult
 from companion.state import VehicleStateTracker
 from companion.supervisor import (
@@ -49,6 +50,7 @@ from companion.supervisor import (
     State,
     Supervisor,
     SystemdNotifier,
+    clamp_velocity,
 )
 
 log = logging.getLogger(__name__)
@@ -107,15 +109,20 @@ class Planner(Protocol):
     def plan(self, state: PlannerState, goal_ned_m: np.ndarray, distances: Any) -> PlanResult: ...
     def shift(self, elapsed_s: float) -> None: ...
     def reset(self) -> None: ...
+    def use_autopilot(self, kind: str | None) -> None: ...
+    @property
+    def loop_model(self) -> LoopModel | None: ...
 
 
 @dataclass(frozen=True)
 class DaemonParams:
-    """The mission's ``rates:`` and ``control:`` sections, and whether the planner gets a
-    thread of its own (False: inline, for deterministic tests)."""
+    """The mission's ``rates:`` and ``control:`` sections, the vehicle's radius (the
+    planner's ``cost.vehicle_radius_m``: clearance is reported body to obstacle), and whether
+    the planner gets a thread of its own (False: inline, for deterministic tests)."""
 
     rates: RateParams = field(default_factory=RateParams)
     control: ControlParams = field(default_factory=ControlParams)
+    vehicle_radius_m: float = 0.3
     planner_thread: bool = True
 
 
@@ -214,12 +221,15 @@ class Daemon:
         self._flight_end_s: float | None = None
         self._path_length_m = 0.0
         self._last_path_pos: np.ndarray | None = None
-        self._min_clearance_m = math.inf
+        self._min_clearance_m = math.inf  # nearest raw hit while flying (range, not body)
         self.setpoints_sent = 0
         self.last_setpoint_s: float | None = None
         self._streaming = False  # the previous tick sent a setpoint too
         self._setpoint_gap_max_s = 0.0  # longest gap inside an uninterrupted stream
         self._released = False
+        # the autopilot's velocity loop (planner.dynamics.model loop): what our setpoints
+        # left in it, for the planner's prediction and for brakes that take its integral out
+        self._observer: LoopObserver | None = None
 
     # ---------------------------------------------------------------- events
     def _count(self, key: str) -> None:
@@ -247,6 +257,9 @@ class Daemon:
 
     def _on_odometry(self, odom: ev.Odometry) -> None:
         self.state.update(odom)
+        if self._observer is not None:
+            self._observer.measured(np.asarray(odom.vel_ned_m_s), np.asarray(odom.pos_ned_m),
+                                    odom.time_s)
         pos = np.asarray(odom.pos_ned_m)
         if self.home_ned_m is None:
             self.home_ned_m = pos.copy()
@@ -307,7 +320,11 @@ class Daemon:
         odom = self.state.odometry
         if odom is None or self.goal_ned_m is None:
             return None
-        return PlannerState(odom.pos_ned_m, odom.vel_ned_m_s), odom.time_s
+        model = self.planner.loop_model
+        if self._observer is None or model is None or not self._streaming:
+            return PlannerState(odom.pos_ned_m, odom.vel_ned_m_s), odom.time_s
+        _, loop = self._observer.state_for(model, odom.time_s)
+        return PlannerState(odom.pos_ned_m, odom.vel_ned_m_s, loop), odom.time_s
 
     def _run_planner(self, state: PlannerState, stamp_s: float, now_s: float):
         """One planner step (worker thread): field, shift, plan. Never raises."""
@@ -449,6 +466,7 @@ class Daemon:
             clearance_m=clearance,
             nearest_hit_ne_m=nearest,
             hits_ne_m=hits,
+            drift_ned_m_s=None if self._observer is None else self._observer.drift.copy(),
         )
 
     def _ensure_autopilot(self) -> None:
@@ -457,6 +475,9 @@ class Daemon:
         if self.autopilot is not None or kind is None:
             return
         self.autopilot = self._make_autopilot(kind)
+        self.planner.use_autopilot(kind)
+        model = self.planner.loop_model
+        self._observer = None if model is None else LoopObserver(model.params)
         for event in self._early_events.values():
             self.autopilot.observe(event)
         self._early_events.clear()
@@ -526,14 +547,35 @@ class Daemon:
             return
         if self._streaming and self.last_setpoint_s is not None:
             self._setpoint_gap_max_s = max(self._setpoint_gap_max_s, now_s - self.last_setpoint_s)
+        vel = self._loop_setpoint(d, obs, now_s)
         self._streaming = True
-        yaw_rate = self._yaw_rate(d.vel_ned_m_s) if self.params.control.face_travel else None
-        self.autopilot.send_velocity(d.vel_ned_m_s, yaw_rate)
+        yaw_rate = self._yaw_rate(vel) if self.params.control.face_travel else None
+        self.autopilot.send_velocity(vel, yaw_rate)
+        if self._observer is not None:
+            self._observer.sent(vel, now_s)
         self.setpoints_sent += 1
         self.last_setpoint_s = now_s
         if self.flightlog is not None:
             self.flightlog.write("setpoint", now_s, source=d.setpoint.value,
-                                 vel_ned_m_s=np.round(d.vel_ned_m_s, 4), state=d.state.value)
+                                 vel_ned_m_s=np.round(vel, 4), state=d.state.value)
+
+    def _loop_setpoint(self, d: Decision, obs: Observation, now_s: float) -> np.ndarray:
+        """What to send for the supervisor's velocity. A plan already accounts for the
+        autopilot's loop; a brake or a back-away is the velocity the vehicle should fly, so
+        on a loop with an integrator (PX4) the integral our earlier setpoints left is taken
+        out (companion.planner.loop.LoopModel.compensated), then the hard clamps again."""
+        vel = d.vel_ned_m_s
+        model = self.planner.loop_model
+        if self._observer is None or model is None:
+            return vel
+        if not self._streaming:  # our stream (re)starts: what came before is not ours
+            self._observer.reset(obs.vel_ned_m_s if obs.vel_ned_m_s is not None
+                                 else np.zeros(3), now_s)
+        if d.setpoint not in (Setpoint.ZERO, Setpoint.BACKAWAY) or obs.pos_ned_m is None:
+            return vel
+        _, loop = self._observer.state_for(model, now_s)
+        return clamp_velocity(model.compensated(vel, loop), obs.pos_ned_m,
+                              self.supervisor.limits, obs.autopilot_home_ned_m)
 
     def _yaw_rate(self, vel_ned_m_s: np.ndarray) -> float:
         c = self.params.control
@@ -672,8 +714,11 @@ class Daemon:
             "flight_time_s": round(flight_s, 3),
             "path_length_m": round(self._path_length_m, 3),
             "avg_speed_mps": round(self._path_length_m / flight_s, 3) if flight_s > 0 else 0.0,
-            "min_clearance_m": (round(self._min_clearance_m, 3)
-                                if math.isfinite(self._min_clearance_m) else None),
+            "min_clearance_m": (
+                round(self._min_clearance_m - self.params.vehicle_radius_m, 3)
+                if math.isfinite(self._min_clearance_m) else None),
+            "min_range_m": (round(self._min_clearance_m, 3)
+                            if math.isfinite(self._min_clearance_m) else None),
             "planner_hz_median": round(hz, 2) if hz is not None else None,
             "planner_step_ms_median": (round(1e3 * statistics.median(self._plan_step_s), 2)
                                        if self._plan_step_s else None),

@@ -3,12 +3,16 @@
 The loop is the daemon's, without sockets: every control period the simulated LiDAR scan is
 encoded as OBSTACLE_DISTANCE exactly as ``scp-sim`` sends it, decoded by the daemon's
 perception (``scan_from_obstacle_distance`` -> ``Perception``), and the planner plans on the
-sensed distance field only, never on the true cylinders. Between planner steps the vehicle is
-stepped at the sim rate with the plan sampled at the time elapsed since it was made, through
-the daemon's hard speed and altitude clamp (``supervisor.limits.clamp_velocity``; the
-supervisor's clearance guard is left out, so the table measures the planner). Wall time
-is measured per planner step (ms/step, deadline misses) but never feeds back into the flight,
-so the outcome depends only on the world, the method and the seed.
+sensed distance field only, never on the true cylinders. Between planner steps setpoints go
+out at the daemon's rate (``setpoint_hz``), the plan sampled at the time elapsed since it was
+made, through the daemon's hard speed and altitude clamp (``supervisor.limits.clamp_velocity``;
+the supervisor's clearance guard is left out, so the table measures the planner); a failed
+planner step sends the daemon's brake. The vehicle is the stand-in's, fitted to a firmware
+(``EpisodeParams.vehicle``: PX4 SIH by default), and the planner predicts with that
+firmware's fitted loop, its state tracked from the setpoints sent (``LoopObserver``), as the
+daemon does. Wall time is measured per planner step (ms/step, deadline misses) but never
+feeds back into the flight, so the outcome depends only on the world, the method and the
+seed.
 """
 
 from __future__ import annotations
@@ -30,15 +34,24 @@ from companion.perception import (
     scan_to_points_ne,
 )
 from companion.planner import PlannerConfig, PlannerState, make_planner
+from companion.planner.loop import LoopObserver, LoopParams
 from companion.supervisor.limits import LimitParams, clamp_velocity
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
 from sim_bridge.physics.sim import SimParams, Simulation
+from sim_bridge.physics.vehicles import BY_NAME as VEHICLES
 from sim_bridge.physics.world import World
 
 log = logging.getLogger(__name__)
 
 FAILURES = ("collision", "stuck", "timeout")
 """Failure kinds, in the order they are checked each sim step."""
+# The planner's loop for each stand-in vehicle (dynamics.loop: auto): the firmware's fit, and
+# for the ideal vehicle (sim_bridge.physics.vehicles.IDEAL) its own P loop.
+VEHICLE_LOOPS: dict[str, Any] = {
+    "px4": "px4", "ardupilot": "ardupilot",
+    "ideal": LoopParams(delay_s=0.0, vel_p_1_s=1.0 / 0.3, vel_i_1_s2=0.0, accel_tau_s=0.02,
+                        drag_1_s=0.0),
+}
 
 
 @dataclass(frozen=True)
@@ -46,7 +59,9 @@ class EpisodeParams:
     """How one flight is run and judged."""
 
     control_rate_hz: float = 10.0  # planner steps per second of sim time (the daemon's rate)
-    sim_rate_hz: float = 50.0  # vehicle steps per second of sim time
+    sim_rate_hz: float = 100.0  # vehicle steps per second of sim time
+    setpoint_hz: float = 20.0  # setpoints per second (the daemon's rate)
+    vehicle: str = "px4"  # the stand-in's fitted vehicle: px4, ardupilot or ideal
     timeout_s: float = 90.0  # sim time after which a flight that has not arrived fails
     stuck_window_s: float = 10.0  # no progress toward the goal for this long = stuck
     stuck_progress_m: float = 0.5  # ... where progress means the best distance shrank this much
@@ -54,8 +69,8 @@ class EpisodeParams:
     snapshot_max_samples: int = 200  # sampled trajectories kept for the Fig. 1 style plot
 
     def __post_init__(self) -> None:
-        for name in ("control_rate_hz", "sim_rate_hz", "timeout_s", "stuck_window_s",
-                     "stuck_progress_m"):
+        for name in ("control_rate_hz", "sim_rate_hz", "setpoint_hz", "timeout_s",
+                     "stuck_window_s", "stuck_progress_m"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"EpisodeParams.{name} must be a positive number, got {value!r}")
@@ -63,11 +78,15 @@ class EpisodeParams:
             raise ValueError(
                 f"EpisodeParams.sim_rate_hz ({self.sim_rate_hz}) must be >= control_rate_hz "
                 f"({self.control_rate_hz})")
-        ratio = self.sim_rate_hz / self.control_rate_hz
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise ValueError(
-                "EpisodeParams.sim_rate_hz must be a whole multiple of control_rate_hz, got "
-                f"{self.sim_rate_hz} / {self.control_rate_hz}")
+        for fast, slow in (("sim_rate_hz", "setpoint_hz"), ("setpoint_hz", "control_rate_hz")):
+            ratio = getattr(self, fast) / getattr(self, slow)
+            if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+                raise ValueError(
+                    f"EpisodeParams.{fast} must be a whole multiple of {slow}, got "
+                    f"{getattr(self, fast)} / {getattr(self, slow)}")
+        if self.vehicle not in VEHICLES:
+            raise ValueError(f"EpisodeParams.vehicle must be one of {', '.join(VEHICLES)}, "
+                             f"got {self.vehicle!r}")
         if self.lidar_sectors <= 0:
             raise ValueError(f"EpisodeParams.lidar_sectors must be > 0, got {self.lidar_sectors}")
         if self.snapshot_max_samples < 0:
@@ -80,7 +99,12 @@ class EpisodeParams:
 
     @property
     def substeps(self) -> int:
+        """Vehicle steps per control period."""
         return round(self.sim_rate_hz / self.control_rate_hz)
+
+    @property
+    def steps_per_setpoint(self) -> int:
+        return round(self.sim_rate_hz / self.setpoint_hz)
 
 
 @dataclass(frozen=True)
@@ -167,9 +191,15 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
     """Fly one closed-loop episode and measure it (see the module docstring)."""
     params = params or EpisodeParams()
     sim_seed, planner_rng = episode_seeds(seed, trial)
-    planner = make_planner(method.config(), planner_rng)
+    config = method.config()
+    if config.dynamics.model == "loop" and config.dynamics.loop == "auto":
+        config = config.with_changes(dynamics={"loop": VEHICLE_LOOPS[params.vehicle]})
+    planner = make_planner(config, planner_rng)
+    loop = planner.loop_model
+    observer = None if loop is None else LoopObserver(loop.params)
     perception = Perception(method.perception_params())
-    sim = Simulation(world, SimParams(), np.random.default_rng(sim_seed))
+    sim = Simulation(world, SimParams(vehicle=VEHICLES[params.vehicle]),
+                     np.random.default_rng(sim_seed))
     goal_ned_m = np.asarray(world.goal_ned_m, dtype=float)
     cylinders = np.asarray(world.cylinders, dtype=float).reshape(-1, 3)
     vehicle_radius_m = sim.params.vehicle.radius_m
@@ -190,9 +220,23 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
     arrived = False
     t0_s = sim.time_s
 
+    def setpoint(plan: Any, plan_s: float) -> np.ndarray:
+        """What the daemon sends now: the plan sampled (clamped), or its brake."""
+        now_s = sim.time_s
+        pos = sim.vehicle.pos_ned_m
+        if plan is not None:
+            controls = plan.controls_ned_m_s
+            idx = min(int((now_s - plan_s + 1e-9) / plan.dt_s), controls.shape[0] - 1)
+            return clamp_velocity(controls[idx], pos, limits)
+        if observer is None:
+            return np.zeros(3)
+        _, state = observer.state_for(loop, now_s)
+        return clamp_velocity(loop.compensated(np.zeros(3), state), pos, limits)
+
     while not arrived and not failure:
         now_s = sim.time_s
         pos_ned_m = np.array(sim.vehicle.pos_ned_m, dtype=float)
+        vel_ned_m_s = np.array(sim.vehicle.vel_ned_m_s, dtype=float)
         yaw_rad = float(sim.vehicle.yaw_rad)
         lidar = sim.scan()
         for msg in encode_obstacle_distance(lidar, sectors=params.lidar_sectors):
@@ -201,8 +245,8 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
                 msg["angle_offset"], msg["min_distance"], msg["max_distance"], msg["frame"])
             perception.add_scan(scan, pos_ned_m, yaw_rad)
         distances = perception.field(pos_ned_m[:2], now_s)
-        state = PlannerState(pos_ned_m=pos_ned_m, vel_ned_m_s=np.array(sim.vehicle.vel_ned_m_s,
-                                                                        dtype=float))
+        loop_state = None if observer is None else observer.state_for(loop, now_s)[1]
+        state = PlannerState(pos_ned_m=pos_ned_m, vel_ned_m_s=vel_ned_m_s, loop=loop_state)
         if planner_ms:
             planner.shift(period_s)
         wall0 = time.perf_counter()
@@ -214,25 +258,22 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
             plan = None
             planner_errors += 1
         planner_ms.append(1000.0 * (time.perf_counter() - wall0))
-        if plan is None:
-            vel_cmd_ned_m_s.append(np.zeros(3))
-            for _ in range(params.substeps):
-                sim.step(sim_dt_s, None)
-                track_ned_m.append(np.array(sim.vehicle.pos_ned_m, dtype=float))
-            track_ne_m.append(np.array(sim.vehicle.pos_ned_m[:2], dtype=float))
-            failure = "collision" if sim.collided else ""
-            continue
-
-        if keep_snapshot and snapshot is None:
+        if keep_snapshot and snapshot is None and plan is not None:
             last_step = (now_s - t0_s, pos_ned_m, plan, scan, yaw_rad)
             if float(np.linalg.norm(goal_ned_m - pos_ned_m)) <= half_dist_m:
                 snapshot = _snapshot(*last_step, params)
 
-        controls = np.asarray(plan.controls_ned_m_s, dtype=float)  # (T, 3)
-        vel_cmd_ned_m_s.append(clamp_velocity(controls[0], pos_ned_m, limits))
+        u = np.zeros(3)
         for sub in range(params.substeps):
-            idx = min(int((sub * sim_dt_s + 1e-9) / plan.dt_s), controls.shape[0] - 1)
-            sim.step(sim_dt_s, clamp_velocity(controls[idx], sim.vehicle.pos_ned_m, limits))
+            if sub % params.steps_per_setpoint == 0:
+                u = setpoint(plan, now_s)
+                if sub == 0:
+                    vel_cmd_ned_m_s.append(u)
+                if observer is not None:
+                    observer.sent(u, sim.time_s)
+            sim.step(sim_dt_s, u)
+            if observer is not None:
+                observer.measured(sim.vehicle.vel_ned_m_s, sim.vehicle.pos_ned_m, sim.time_s)
             pos = np.array(sim.vehicle.pos_ned_m, dtype=float)
             track_ned_m.append(pos)
             t_s = sim.time_s - t0_s

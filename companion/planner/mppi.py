@@ -17,6 +17,7 @@ Subclasses override only what differs: the parameterisation (``_lift``, ``_posit
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +52,7 @@ class StepContext:
     goal_ned_m: np.ndarray  # (3,)
     obstacles: ObstacleDistance
     geodesic: GeodesicGoal | None = None
+    stop_theta: np.ndarray | None = None  # (P, 3) the parameters that stop the vehicle
 
 
 def softmax_weights(cost: np.ndarray, temperature: float) -> np.ndarray:
@@ -78,13 +80,33 @@ class MppiPlanner:
         self._rng = rng
         keep_freed_memory()  # reuse each step's large temporaries instead of page-faulting
         self._dynamics = PointMassDynamics(config.dynamics)
-        self._cost = TrajectoryCost(config.cost)
+        self._use_dynamics()
         self._K = config.mppi.num_samples
         self._T = config.dynamics.horizon_steps
         self._dt = config.dynamics.dt_s
         self._mean = np.zeros((self._num_params(), 3))  # theta (P, 3)
         # sigma repeated per parameter: (K, P, 3) * (P, 3) runs far faster than * (3,)
         self._sigma = np.tile(config.mppi.noise_sigma_m_s, (self._num_params(), 1))  # (P, 3)
+
+    def use_autopilot(self, kind: str | None) -> None:
+        """Predict with the velocity loop fitted to this autopilot (``dynamics.loop: auto``);
+        call before planning, once the autopilot is known."""
+        self._dynamics = PointMassDynamics(self.config.dynamics, kind)
+        self._use_dynamics()
+
+    @property
+    def loop_model(self):
+        """The autopilot loop the planner predicts with (LoopModel), None for other models."""
+        return self._dynamics.loop
+
+    def _use_dynamics(self) -> None:
+        """What follows from the dynamics: the cost with the margin for the loop's drift
+        (``cost_params``); the SCP planners also fold the spline into the rollout."""
+        p = self.config.cost
+        loop = self._dynamics.loop
+        extra = 0.0 if loop is None else p.drift_margin_s * loop.params.drift_m_s
+        self.cost_params = dataclasses.replace(p, safety_margin_m=p.safety_margin_m + extra)
+        self._cost = TrajectoryCost(self.cost_params)
 
     # --- parameterisation: vanilla MPPI optimises the T controls directly -------------------
     def _num_params(self) -> int:
@@ -93,6 +115,10 @@ class MppiPlanner:
     def _lift(self, theta: np.ndarray) -> np.ndarray:
         """theta (..., P, 3) -> controls (..., T, 3)."""
         return theta
+
+    def _theta_of(self, controls: np.ndarray) -> np.ndarray:
+        """The parameters (P, 3) whose controls come closest to controls (T, 3)."""
+        return controls
 
     def _positions(self, origin: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """theta (..., P, 3) -> positions (..., T+1, 3)."""
@@ -117,7 +143,7 @@ class MppiPlanner:
             self.reset()
             raise PlannerError("planner produced non-finite samples; warm start reset")
         if self.config.mppi.project_samples:
-            theta = project_to_ball(theta, self.config.cost.speed_max_m_s)
+            theta = project_to_ball(theta, self.cost_params.speed_max_m_s)
             noise = theta - self._mean
         ctrl = self._lift(theta)
         pos = self._positions(ctx.origin, theta)
@@ -129,7 +155,7 @@ class MppiPlanner:
         self, state: PlannerState, goal_ned_m: np.ndarray, distances: ObstacleDistance
     ) -> GeodesicGoal | None:
         """The cost-to-go of this step (once per plan() call), or None for the paper's term."""
-        p = self.config.cost
+        p = self.cost_params
         if p.goal_metric != "geodesic":
             return None
         return GeodesicGoal.build(
@@ -143,6 +169,14 @@ class MppiPlanner:
             p.goal_grid_clearance_weight,
             p.goal_grid_clearance_width_m,
         )
+
+    def _stop_theta(self, state: PlannerState) -> np.ndarray:
+        """The parameters of the stop: all zero, but on an autopilot loop with an integrator
+        (PX4) the setpoints that take its wound-up integral out."""
+        loop = self._dynamics.loop
+        if loop is None:
+            return np.zeros_like(self._mean)
+        return self._theta_of(loop.brake_controls(self._T, state.vel_ned_m_s, state.loop))
 
     def _transport(self, ctx: StepContext, samples: Samples) -> Samples:
         """Hook between scoring and weighting; vanilla MPPI keeps the samples as drawn."""
@@ -158,15 +192,16 @@ class MppiPlanner:
         if not isinstance(distances, ObstacleDistance):
             raise PlannerError("distances must provide distance() and distance_and_gradient()")
         ctx = StepContext(
-            origin=self._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s),
+            origin=self._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s, state.loop),
             goal_ned_m=goal,
             obstacles=distances,
             geodesic=self._geodesic(state, goal, distances),
+            stop_theta=self._stop_theta(state),
         )
         noise = self._rng.standard_normal((self._K, *self._sigma.shape))
         noise *= self._sigma
         if self.config.mppi.brake_sample:
-            noise[-1] = -self._mean
+            noise[-1] = ctx.stop_theta - self._mean
         samples = self._transport(ctx, self._evaluate(ctx, noise))
         w = softmax_weights(samples.cost, self.config.mppi.temperature)
         step = np.tensordot(w, samples.noise, axes=1)  # (P, 3)
@@ -175,7 +210,7 @@ class MppiPlanner:
         if not np.all(np.isfinite(controls)):
             self.reset()
             raise PlannerError("planner produced non-finite controls; warm start reset")
-        free = np.all(samples.d > self.config.cost.collision_distance_m, axis=1)
+        free = np.all(samples.d > self.cost_params.collision_distance_m, axis=1)
         return PlanResult(
             controls_ned_m_s=controls,
             dt_s=self._dt,

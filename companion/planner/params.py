@@ -17,10 +17,11 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from companion.errors import PlannerError
+from companion.planner.loop import LOOP_PRESETS, LoopParams
 
 PlannerKind = Literal["mppi", "scp", "scp_svgd"]
 PLANNER_KINDS = ("mppi", "scp", "scp_svgd")
-DYNAMICS_MODELS = ("velocity", "acceleration")
+DYNAMICS_MODELS = ("velocity", "acceleration", "loop")
 SPLINE_BCS = ("not-a-knot", "natural", "clamped")
 GRADIENTS = ("numeric", "analytic")
 GOAL_METRICS = ("euclidean", "geodesic")
@@ -78,26 +79,42 @@ def _choice(name: str, value: str, choices: tuple[str, ...]) -> None:
 
 @dataclass(frozen=True)
 class DynamicsParams:
-    """Point-mass prediction model.
+    """Prediction model: what the vehicle does with a sequence of velocity setpoints.
 
     ``velocity``: x[t+1] = x[t] + u[t] dt (the paper's model; the vehicle reaches the commanded
     velocity at once). ``acceleration``: first-order velocity tracking
     v[t+1] = v[t] + a (u[t] - v[t]) with a = 1 - exp(-dt / tau), x[t+1] = x[t] + v[t+1] dt,
-    starting from the measured velocity (the paper's suggested fix for its drift). Default
-    ``acceleration``: the vehicle lags its setpoint (tau 0.3 s); scp-bench, SCP-MPPI K=50, 10
-    trials in forest_a/b/c: 4/9/0 successes with ``velocity``, 10/10/3 with ``acceleration``.
+    starting from the measured velocity (the paper's suggested fix for its drift).
+    ``loop`` (default): the autopilot's own velocity loop (companion/planner/loop.py), with
+    ``loop`` = ``auto`` (the set fitted to the firmware the daemon finds: PX4 or ArduPilot),
+    a preset name (``px4``, ``ardupilot``) or a mapping of LoopParams fields. On real PX4
+    SITL a 0.3 s first-order model predicted a vehicle several times quicker than the one that
+    flew, and the daemon hit a trunk (docs/results.md, real firmware).
     """
 
-    model: str = "acceleration"  # like the vehicle, which lags its setpoint (first order, tau)
+    model: str = "loop"  # the autopilot's velocity loop; acceleration: first order (tau_s)
     dt_s: float = 0.05  # T * dt = 7.5 s horizon
     horizon_steps: int = 150  # T
     tau_s: float = 0.3  # velocity time constant of the acceleration model
+    loop: Any = "auto"  # auto (the fit of the autopilot found), px4, ardupilot, or a mapping
 
     def __post_init__(self) -> None:
         _choice("dynamics.model", self.model, DYNAMICS_MODELS)
         _positive("dynamics.dt_s", self.dt_s)
         _integer("dynamics.horizon_steps", self.horizon_steps, 1, 5000)
         _positive("dynamics.tau_s", self.tau_s)
+        if isinstance(self.loop, dict):
+            object.__setattr__(self, "loop", LoopParams.from_dict(self.loop))
+        elif not isinstance(self.loop, LoopParams):
+            _choice("dynamics.loop", self.loop, ("auto", *LOOP_PRESETS))
+
+    def loop_params(self, autopilot: str | None = None) -> LoopParams:
+        """The loop to predict with; ``auto`` takes the preset of ``autopilot`` (PX4's while
+        it is not yet known)."""
+        if isinstance(self.loop, LoopParams):
+            return self.loop
+        name = self.loop if self.loop != "auto" else autopilot
+        return LOOP_PRESETS.get(name or "px4", LOOP_PRESETS["px4"])
 
 
 @dataclass(frozen=True)
@@ -118,6 +135,12 @@ class CostParams:
     still takes a narrow one when the detour is long. It needs equal north and east goal
     weights. Measured (docs/results.md): the paper's term leaves SCP-MPPI stuck in the
     U-pockets of forest_c; a hard 0.1 m margin closes 1.2-1.4 m gaps on random forests.
+
+    With the ``loop`` dynamics the safety margin grows by the loop's ``drift_m_s`` times
+    ``drift_margin_s`` (PX4 SIH: +0.10 m; ArduCopter: +0.01 m): the distance the position's
+    unpredicted drift covers while the planner reacts. Measured (in-process daemon flights
+    on the PX4-fitted stand-in, forest_a/b/c x 6 seeds): the smallest body clearance went
+    from 0.136 m to 0.229 m, none below 0.2 m.
     """
 
     goal_weight: tuple[float, float, float] = (1.0, 1.0, 5.0)  # Q diagonal, 1/m^2; down x5
@@ -137,6 +160,7 @@ class CostParams:
     goal_grid_margin_m: float = 0.0  # blocked: d <= collision distance + this
     goal_grid_clearance_weight: float = 4.0  # extra cost per metre right at the blocked edge
     goal_grid_clearance_width_m: float = 0.5  # distance over which that extra cost falls to 0
+    drift_margin_s: float = 0.45  # collision distance + the loop's drift_m_s x this
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -166,6 +190,8 @@ class CostParams:
         _non_negative("cost.goal_grid_margin_m", self.goal_grid_margin_m)
         _non_negative("cost.goal_grid_clearance_weight", self.goal_grid_clearance_weight)
         _positive("cost.goal_grid_clearance_width_m", self.goal_grid_clearance_width_m)
+        _non_negative("cost.drift_margin_s", self.drift_margin_s)
+        _at_most("cost.drift_margin_s", self.drift_margin_s, 10.0)
         if self.goal_metric == "geodesic" and self.goal_weight[0] != self.goal_weight[1]:
             raise PlannerError(
                 "cost.goal_weight: goal_metric geodesic needs equal north and east weights, "

@@ -25,9 +25,16 @@ class ScpPlanner(MppiPlanner):
         dyn, scp = config.dynamics, config.scp
         self._knots_s = knot_times_s(scp.num_control_points, dyn.horizon_steps, dyn.dt_s)
         times = np.arange(dyn.horizon_steps) * dyn.dt_s
-        super().__init__(config, rng)
         self.spline = spline_matrix(self._knots_s, times, scp.spline_bc)  # B (T, M)
+        super().__init__(config, rng)
+
+    def _use_dynamics(self) -> None:
+        super()._use_dynamics()
         self.rollout_matrix = self._dynamics.control_matrix @ self.spline  # G (T+1, M)
+
+    def _theta_of(self, controls: np.ndarray) -> np.ndarray:
+        """Least-squares control points (M, 3) of controls (T, 3)."""
+        return np.linalg.lstsq(self.spline, controls, rcond=None)[0]
 
     def _num_params(self) -> int:
         return self.config.scp.num_control_points
@@ -79,7 +86,7 @@ class ScpSvgdPlanner(ScpPlanner):
         up at the moved coordinates like the distance terms.
         """
         h = self.config.svgd.fd_step_m_s
-        p = self.config.cost
+        p = self.cost_params
         cost, q, r = self._cost, self._cost.q, self._cost.r
         pos, ctrl = samples.pos, samples.ctrl
         G = self.rollout_matrix[1:].T  # (M, T)

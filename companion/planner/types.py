@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.errors import PlannerError
+from companion.planner.loop import LoopState
 
 
 def finite_vector(name: str, value: np.ndarray, size: int = 3) -> np.ndarray:
@@ -25,10 +26,12 @@ def finite_vector(name: str, value: np.ndarray, size: int = 3) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PlannerState:
-    """Measured vehicle state in local NED."""
+    """Measured vehicle state in local NED, and (optional) the autopilot's velocity-loop
+    state as the daemon's observer tracks it (None: cruising steadily at the velocity)."""
 
     pos_ned_m: np.ndarray  # (3,)
     vel_ned_m_s: np.ndarray  # (3,)
+    loop: LoopState | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "pos_ned_m", finite_vector("pos_ned_m", self.pos_ned_m))

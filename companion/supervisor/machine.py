@@ -196,6 +196,9 @@ class Observation:
     clearance_m: float = math.inf  # raw scan: distance from the vehicle to the nearest hit
     nearest_hit_ne_m: np.ndarray | None = None  # (2,) that hit, local north/east
     hits_ne_m: np.ndarray | None = None  # (H, 2) recent raw hits for the approach limit
+    # (3,) how the position moves besides the velocity (the estimate's drift, measured by the
+    # daemon's loop observer; PX4 SIH ~0.25 m/s): the limits act on velocity + drift
+    drift_ned_m_s: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -327,8 +330,10 @@ class Supervisor:
     def _predicted_clearance_m(self, obs: Observation) -> float:
         if obs.pos_ned_m is None:
             return math.inf
-        return predicted_clearance_m(obs.pos_ned_m, obs.vel_ned_m_s, obs.hits_ne_m,
-                                     self.limits)
+        vel = obs.vel_ned_m_s
+        if vel is not None and obs.drift_ned_m_s is not None:
+            vel = vel + obs.drift_ned_m_s
+        return predicted_clearance_m(obs.pos_ned_m, vel, obs.hits_ne_m, self.limits)
 
     def _alt_m(self, obs: Observation) -> float:
         if obs.pos_ned_m is None:
@@ -361,15 +366,17 @@ class Supervisor:
         if setpoint is Setpoint.ZERO:
             return _ZERO.copy()
         assert obs.pos_ned_m is not None
-        if setpoint is Setpoint.BACKAWAY:
+        drift = _ZERO if obs.drift_ned_m_s is None else np.asarray(obs.drift_ned_m_s, float)
+        if setpoint is Setpoint.BACKAWAY:  # the motion away, whatever the drift does
             vel = backaway_velocity(obs.pos_ned_m, obs.nearest_hit_ne_m, lim,
-                                    obs.autopilot_home_ned_m)
+                                    obs.autopilot_home_ned_m) - drift
         else:
             assert obs.plan_vel_ned_m_s is not None
             vel = obs.plan_vel_ned_m_s
-        vel = clamp_velocity(limit_approach(vel, obs.pos_ned_m, obs.hits_ne_m, lim),
-                             obs.pos_ned_m, lim, obs.autopilot_home_ned_m)
-        return limit_sweep(vel, obs.pos_ned_m, obs.hits_ne_m, lim)
+        # the limits judge the motion (setpoint + drift), and hand back a setpoint
+        moving = limit_approach(vel + drift, obs.pos_ned_m, obs.hits_ne_m, lim)
+        moving = limit_sweep(moving, obs.pos_ned_m, obs.hits_ne_m, lim)
+        return clamp_velocity(moving - drift, obs.pos_ned_m, lim, obs.autopilot_home_ned_m)
 
     def _advance(self, obs: Observation) -> Setpoint:
         """The transition table; returns the setpoint kind for this tick."""

@@ -11,6 +11,7 @@ from companion.config.mission import RateParams
 from companion.daemon import PLANNER_HUNG_STEPS, exit_code
 from companion.supervisor import State
 from tests.unit.companion import test_daemon as td
+from tests.unit.companion.planners import WrappedPlanner
 
 
 class Notifier:
@@ -30,17 +31,12 @@ class Notifier:
         pass
 
 
-class StuckPlanner:
+class StuckPlanner(WrappedPlanner):
     """Plans normally until stuck is set, then blocks until released."""
 
     def __init__(self, inner):
-        self.inner, self.stuck, self.release = inner, False, threading.Event()
-
-    def shift(self, elapsed_s):
-        self.inner.shift(elapsed_s)
-
-    def reset(self):
-        self.inner.reset()
+        super().__init__(inner)
+        self.stuck, self.release = False, threading.Event()
 
     def plan(self, state, goal, field):
         if self.stuck:
@@ -87,9 +83,10 @@ def test_hung_planner_stops_the_watchdog_and_ends_the_run():
         d._executor.shutdown(wait=True)
 
 
-class CountingPlanner:
+class CountingPlanner(WrappedPlanner):
     def __init__(self, inner, overrun_calls):
-        self.inner, self.overrun_calls, self.calls, self.resets = inner, overrun_calls, 0, 0
+        super().__init__(inner)
+        self.overrun_calls, self.calls, self.resets = overrun_calls, 0, 0
         self.shifts = []
 
     def shift(self, elapsed_s):

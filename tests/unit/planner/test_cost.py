@@ -85,7 +85,7 @@ def _gradient_check(distances, rng):
     samples = planner._evaluate(ctx, noise)
     analytic = planner._analytic_gradient(ctx, samples)
     central = _differences(planner, ctx, noise, 1e-5, central=True)
-    collides = np.any(samples.d <= planner.config.cost.collision_distance_m, axis=1)
+    collides = np.any(samples.d <= planner.cost_params.collision_distance_m, axis=1)
     return analytic[~collides], central[~collides]
 
 

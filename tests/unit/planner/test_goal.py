@@ -127,7 +127,7 @@ def test_planner_gradients_with_geodesic_goal(rng):
             central[:, m, j] = (up - low) / 2e-5
     # the numeric shortcut equals re-evaluating the whole cost at each perturbation
     np.testing.assert_allclose(numeric, full, rtol=1e-6, atol=1e-4)
-    free = np.all(samples.d > planner.config.cost.collision_distance_m, axis=1)
+    free = np.all(samples.d > planner.cost_params.collision_distance_m, axis=1)
     assert free.sum() >= 4
     # the interpolant has kinks at cell edges: compare in norm, relative to the gradient size
     err = np.linalg.norm((analytic - central)[free].reshape(free.sum(), -1), axis=1)
@@ -144,7 +144,9 @@ def test_geodesic_plan_rounds_a_wall_the_straight_line_term_stops_at(seed):
     state = PlannerState(np.array([0.0, 0.0, -2.0]), np.zeros(3))
     ends = {}
     for metric in ("geodesic", "euclidean"):
-        config = PlannerConfig(kind="scp_svgd").with_changes(cost={"goal_metric": metric})
+        # the goal terms compared on the first-order model the thresholds were set with
+        config = PlannerConfig(kind="scp_svgd").with_changes(
+            cost={"goal_metric": metric}, dynamics={"model": "acceleration"})
         planner = make_planner(config, np.random.default_rng(seed))
         for _ in range(10):
             result = planner.plan(state, goal, wall)

@@ -195,27 +195,44 @@ def test_brake_sample_is_the_way_out_when_every_other_sample_collides(seed):
     config = PlannerConfig(kind="scp").with_changes(
         mppi={"noise_sigma_m_s": (0.0, 0.0, 0.0)}, cost={"goal_metric": "euclidean"}
     )
-    planner, _, result = _plan_at_the_close_wall(config, seed)
-    collision_m = config.cost.collision_distance_m
+    planner, state, result = _plan_at_the_close_wall(config, seed)
+    collision_m = planner.cost_params.collision_distance_m
     free = np.all(CLOSE_WALL.distance(result.samples_path_ned_m[:, 1:]) > collision_m, axis=1)
     assert not free[:-1].any() and free[-1]  # K - 1 copies of the mean collide, stop does not
     rate = config.mppi.update_rate
-    np.testing.assert_allclose(planner._mean, np.tile((1.0 - rate) * FORWARD, (4, 1)))
+    stop = planner._stop_theta(state)
+    np.testing.assert_allclose(planner._mean, (1.0 - rate) * FORWARD + rate * stop, atol=1e-12)
     no_brake, _, _ = _plan_at_the_close_wall(
         config.with_changes(mppi={"brake_sample": False}), seed
     )
     np.testing.assert_allclose(no_brake._mean, np.tile(FORWARD, (4, 1)))  # nothing better
 
 
+def test_stop_sample_counter_steers_the_px4_integrator(seed):
+    """On PX4's loop a long cruise leaves an integral that zero setpoints would let drift on
+    (2 m here): the stop sample takes it out and stops within about 0.6 m."""
+    config = PlannerConfig(kind="scp").with_changes(cost={"goal_metric": "euclidean"})
+    planner, state, _ = _plan_at_the_close_wall(config, seed)
+    zero_path = planner._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s)
+    stop = planner._stop_theta(state)
+    stop_path = zero_path + planner.rollout_matrix @ stop
+    assert zero_path[-1, 0] - START[0] > 1.8
+    assert stop_path[-1, 0] - START[0] < 0.8 and stop[0, 0] < -0.3  # it steers backwards
+    acceleration = config.with_changes(dynamics={"model": "acceleration"})
+    plain = make_planner(acceleration, np.random.default_rng(seed))
+    np.testing.assert_array_equal(plain._stop_theta(state), 0.0)  # no integrator: zero
+
+
 def test_svgd_moves_every_sample_but_the_stop(seed):
-    """SCP-MPPI at the same wall: after the SVGD transport the last sample is still theta = 0
-    (its rollout is the free response of the measured velocity) and it is collision-free."""
+    """SCP-MPPI at the same wall: after the SVGD transport the last sample is still the stop
+    (its rollout is the braked response from the measured state) and it is collision-free."""
     config = PlannerConfig(kind="scp_svgd").with_changes(cost={"goal_metric": "euclidean"})
     planner, state, result = _plan_at_the_close_wall(config, seed)
-    stop_path = planner._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s)
+    stop_path = (planner._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s)
+                 + planner.rollout_matrix @ planner._stop_theta(state))
     np.testing.assert_allclose(result.samples_path_ned_m[-1], stop_path, atol=1e-12)
-    assert np.all(CLOSE_WALL.distance(stop_path[1:]) > config.cost.collision_distance_m)
-    moved = result.samples_path_ned_m[:-1, -1] - (stop_path[-1] + 7.5 * FORWARD)
+    assert np.all(CLOSE_WALL.distance(stop_path[1:]) > planner.cost_params.collision_distance_m)
+    moved = result.samples_path_ned_m[:-1, -1] - stop_path[-1]
     assert np.abs(moved).max() > 0.1  # the others were sampled and transported
 
 
