@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow lint bench table clean
+.PHONY: demo test test-slow test-sitl lint bench table clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	@$(PY) -m pytest -q -m slow
 
+# Real PX4 and ArduCopter SITL from ../shared/sitl (needs root for PX4's network namespaces);
+# says so and succeeds when they are not here.
+test-sitl: $(STAMP)
+	@$(PY) -m tests.sitl.run_all --out sitl-results
+
 lint: $(STAMP)
 	@$(PY) -m ruff check .
 
@@ -32,4 +37,4 @@ table: $(STAMP)
 	@$(VENV)/bin/scp-bench table --jobs 2 --out results
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache sitl-results

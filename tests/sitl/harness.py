@@ -1,0 +1,158 @@
+"""Fly the daemon against real firmware: SITL, then ``scp-sim proxy`` casting a world's
+forest from the firmware's own position, then ``scp-companion run``; all three talk over
+loopback inside the firmware's network namespace (PX4) or on ports of their own (ArduCopter).
+The same flight on the stand-in (``scp-sim`` with the matching personality and fitted
+vehicle, its own forest and record) is the reference the results page sets beside it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from companion.cli.processes import free_udp_port, stop_process
+from sim_bridge.physics.world import load_world
+from sim_bridge.sitl import firmware as fw
+
+REPO = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+STANDIN_BOOT_S = 5.0  # the stand-in's ArduPilot boot shortened: boot is not what is compared
+_instances = itertools.count(1)  # ArduCopter -I N: each run its own ports
+
+
+@dataclass
+class SitlFlight:
+    """What one flight produced: the daemon's exit code and summary, the proxy's record."""
+
+    firmware: str
+    target: str  # "sitl" or "scp-sim"
+    world: str
+    rc: int
+    summary: dict[str, Any]
+    record: dict[str, Any]
+    workdir: Path
+
+    @property
+    def ground_truth(self) -> dict[str, Any]:
+        return self.record["summary"]
+
+    def row(self) -> dict[str, Any]:
+        """The figures the results page reports per flight."""
+        s, g = self.summary, self.ground_truth
+        return {"firmware": self.firmware, "target": self.target, "world": self.world,
+                "rc": self.rc,
+                "reached": s.get("reached"), "flight_time_s": s.get("flight_time_s"),
+                "avg_speed_mps": s.get("avg_speed_mps"),
+                "path_length_m": s.get("path_length_m"),
+                "daemon_min_clearance_m": s.get("min_clearance_m"),
+                "truth_min_clearance_m": g.get("min_clearance_m"),
+                "collisions": g.get("collisions")}
+
+    def tail(self) -> str:
+        err = self.workdir / "companion.err"
+        return err.read_text()[-3000:] if err.is_file() else ""
+
+
+def mission(tmp: Path, guid_timeout_s: float | None) -> Path:
+    """configs/sim.yaml, with the ArduPilot GUID_TIMEOUT the firmware was given."""
+    data = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
+    if guid_timeout_s is not None:
+        data["autopilot"] = {"ardupilot_guid_timeout_s": guid_timeout_s}
+    path = tmp / "mission.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def start_firmware(kind: str, tmp: Path, guid_timeout_s: float | None = None) -> fw.Firmware:
+    if kind == "px4":
+        return fw.start_px4(tmp / "firmware")
+    params = {} if guid_timeout_s is None else {"GUID_TIMEOUT": guid_timeout_s}
+    return fw.start_arducopter(tmp / "firmware", port=free_udp_port(),
+                               instance=next(_instances), params=params)
+
+
+def _daemon_argv(tmp: Path, world: str, port: int, guid_timeout_s: float | None,
+                 timeout_s: float) -> list[str]:
+    goal = load_world(world).goal
+    return [str(BIN / "scp-companion"), "run", "--config", str(mission(tmp, guid_timeout_s)),
+            "--connect", f"udpin:127.0.0.1:{port}",
+            "--goal", f"{goal[0]:g},{goal[1]:g},{goal[2]:g}", "--log-dir", str(tmp / "logs"),
+            "--summary-json", str(tmp / "summary.json"), "--timeout-s", str(timeout_s)]
+
+
+def _result(kind: str, target: str, world: str, rc: int, tmp: Path) -> SitlFlight:
+    summary, record = tmp / "summary.json", tmp / "record.json"
+    return SitlFlight(kind, target, world, rc,
+                      json.loads(summary.read_text()) if summary.is_file() else {},
+                      json.loads(record.read_text()) if record.is_file() else {"summary": {}},
+                      tmp)
+
+
+def _wait(daemon: subprocess.Popen, timeout_s: float) -> int:
+    try:
+        rc = daemon.wait(timeout_s + 60.0)
+    except subprocess.TimeoutExpired:
+        rc = -1
+    time.sleep(0.5)  # the proxy / scp-sim records the last positions after the release
+    return rc
+
+
+def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
+        timeout_s: float = 240.0) -> SitlFlight:
+    """One flight on the firmware, from its boot to the daemon's exit."""
+    procs: list[subprocess.Popen] = []
+    logs = []
+    firmware = start_firmware(kind, tmp, guid_timeout_s)
+    try:
+        daemon_port = free_udp_port()
+        logs.append((tmp / "proxy.log").open("w"))
+        procs.append(firmware.popen(
+            [str(BIN / "scp-sim"), "proxy", "--world", world, "--autopilot-url", firmware.url,
+             "--companion-url", f"udpout:127.0.0.1:{daemon_port}",
+             "--record", str(tmp / "record.json"), "--log-level", "WARNING"],
+            cwd=REPO, stdout=logs[-1], stderr=subprocess.STDOUT))
+        logs.append((tmp / "companion.err").open("w"))
+        daemon = firmware.popen(_daemon_argv(tmp, world, daemon_port, guid_timeout_s, timeout_s),
+                                cwd=REPO, stdout=subprocess.DEVNULL, stderr=logs[-1])
+        procs.append(daemon)
+        rc = _wait(daemon, timeout_s)
+    finally:
+        for proc in reversed(procs):
+            stop_process(proc)
+        firmware.stop()
+        for f in logs:
+            f.close()
+    return _result(kind, "sitl", world, rc, tmp)
+
+
+def fly_standin(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
+                timeout_s: float = 240.0) -> SitlFlight:
+    """The same flight on ``scp-sim`` (its PX4 or ArduPilot personality and fitted vehicle)."""
+    autopilot = "px4" if kind == "px4" else "ardupilot"
+    port = free_udp_port()
+    procs: list[subprocess.Popen] = []
+    with (tmp / "scp-sim.log").open("w") as sim_log, \
+            (tmp / "companion.err").open("w") as daemon_log:
+        try:
+            procs.append(subprocess.Popen(
+                [str(BIN / "scp-sim"), "--world", world, "--autopilot", autopilot,
+                 "--connect", f"udpout:127.0.0.1:{port}", "--record", str(tmp / "record.json"),
+                 "--boot-time", str(STANDIN_BOOT_S),
+                 "--guid-timeout", str(guid_timeout_s or 3.0), "--log-level", "WARNING"],
+                cwd=REPO, stdout=sim_log, stderr=subprocess.STDOUT))
+            daemon = subprocess.Popen(_daemon_argv(tmp, world, port, guid_timeout_s, timeout_s),
+                                      cwd=REPO, stdout=subprocess.DEVNULL, stderr=daemon_log)
+            procs.append(daemon)
+            rc = _wait(daemon, timeout_s)
+        finally:
+            for proc in reversed(procs):
+                stop_process(proc)
+    return _result(kind, "scp-sim", world, rc, tmp)

@@ -1,0 +1,43 @@
+"""The daemon flies real firmware through the preset forests (``make test-sitl``), and the
+same flights on the stand-in as the reference beside them.
+
+Judged by the ground truth (the proxy's: the firmware's own positions against the true
+trunks; scp-sim's own record on the stand-in): reached, no collision, at least 0.2 m between
+the vehicle's body and any trunk, and the daemon's own clearance figure within 0.1 m of the
+truth.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from tests.sitl.harness import fly, fly_standin
+from tests.sitl.run_all import RESULTS_ENV
+
+MIN_CLEARANCE_M = 0.2
+CLEARANCE_AGREEMENT_M = 0.1
+
+
+@pytest.mark.parametrize("target", ["sitl", "scp-sim"])
+@pytest.mark.parametrize("kind, world, guid_timeout_s", [
+    ("px4", "forest_a", None),
+    ("px4", "forest_c", None),
+    ("arducopter", "forest_a", None),     # GUID_TIMEOUT at the firmware default, 3 s
+    ("arducopter", "forest_c", None),
+    ("arducopter", "forest_a", 1.0),      # as docs/install-companion.md advises
+])
+def test_daemon_flies_through_forest(tmp_path, target, kind, world, guid_timeout_s):
+    f = (fly if target == "sitl" else fly_standin)(kind, world, tmp_path, guid_timeout_s)
+    row = f.row() | {"guid_timeout_s": guid_timeout_s or (3.0 if kind == "arducopter" else None)}
+    print("SITL_FLIGHT " + json.dumps(row))
+    if os.environ.get(RESULTS_ENV):
+        with Path(os.environ[RESULTS_ENV]).open("a") as out:
+            out.write(json.dumps(row) + "\n")
+    assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
+    truth = f.ground_truth
+    assert truth["collisions"] == 0, row
+    assert truth["min_clearance_m"] >= MIN_CLEARANCE_M, row
+    gap_m = abs(f.summary["min_clearance_m"] - truth["min_clearance_m"])
+    assert gap_m <= CLEARANCE_AGREEMENT_M, row
