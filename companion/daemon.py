@@ -35,7 +35,7 @@ from companion.perception import (
     min_clearance_raw,
     scan_to_points_ne,
 )
-from companion.planner import ScanDistanceField
+from companion.planner import ScanDistanceField, warm_up
 from companion.planner.loop import LoopModel, LoopObserver
 from companion.planner.types import PlannerState, PlanResult
 from companion.state import VehicleStateTracker
@@ -219,6 +219,11 @@ class Daemon:
         self._plan_step_s: list[float] = []
         self._flying_since_s: float | None = None
         self._flight_end_s: float | None = None
+        # process CPU seconds (time.process_time: every thread) at construction, when FLYING
+        # began and when the flight ended, for the summary's cpu_s and cpu_share
+        self._cpu_start_s = time.process_time()
+        self._cpu_flying_s: float | None = None
+        self._cpu_end_s: float | None = None
         self._path_length_m = 0.0
         self._last_path_pos: np.ndarray | None = None
         self._min_clearance_m = math.inf  # nearest raw hit while flying (range, not body)
@@ -537,9 +542,11 @@ class Daemon:
                                      reason=d.transition.reason)
             if d.state is State.FLYING and self._flying_since_s is None:
                 self._flying_since_s = now_s
+                self._cpu_flying_s = time.process_time()
                 self._last_path_pos = obs.pos_ned_m
             if d.done and self._flight_end_s is None:
                 self._flight_end_s = now_s
+                self._cpu_end_s = time.process_time()
         for req in d.requests:
             self._request(req)
         if d.setpoint is Setpoint.NONE or d.vel_ned_m_s is None or self.autopilot is None:
@@ -610,6 +617,9 @@ class Daemon:
     def run(self, timeout_s: float | None = None, stop: threading.Event | None = None) -> str:
         """Tick at setpoint_hz until the supervisor is done, timeout or stop; returns reason."""
         period = 1.0 / self.params.rates.setpoint_hz
+        t0 = time.perf_counter()
+        warm_up()  # before the first tick: compiling must not hold up a setpoint
+        log.info("planner kernels ready in %.2f s", time.perf_counter() - t0)
         start = self.clock()
         next_tick = start
         self.notifier.ready("waiting for autopilot")
@@ -649,6 +659,7 @@ class Daemon:
             release_wait_s = self.params.control.release_wait_s
         if self._flight_end_s is None:
             self._flight_end_s = self.clock()
+            self._cpu_end_s = time.process_time()
         self.notifier.stopping()
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
@@ -707,6 +718,9 @@ class Daemon:
         flight_s = 0.0 if self._flying_since_s is None else max(0.0, end - self._flying_since_s)
         intervals = np.diff(self._plan_done_s)
         hz = float(1.0 / statistics.median(intervals)) if len(intervals) else None
+        cpu_end = self._cpu_end_s if self._cpu_end_s is not None else time.process_time()
+        cpu_flying = (None if self._cpu_flying_s is None or flight_s <= 0
+                      else (cpu_end - self._cpu_flying_s) / flight_s)
         return {
             "reached": reason == "reached",
             "reason": reason,
@@ -724,6 +738,8 @@ class Daemon:
                                        if self._plan_step_s else None),
             "setpoints_sent": self.setpoints_sent,
             "setpoint_gap_max_ms": round(1e3 * self._setpoint_gap_max_s, 1),
+            "cpu_s": round(cpu_end - self._cpu_start_s, 3),  # the whole run, every thread
+            "cpu_share": round(cpu_flying, 4) if cpu_flying is not None else None,
             "rejected": self.rejected_counts(),
             "before_autopilot": int(getattr(self.link, "counters", {}).get("before_autopilot", 0)),
         }

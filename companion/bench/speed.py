@@ -3,9 +3,11 @@
 Every planner runs warm-started steps from a fixed pose in a fixed forest, once against the
 exact cylinders and once against a distance field built from a 360-beam scan (exact ray cast
 from the same pose, computed here). The field is built once; the build time of the field the
-daemon builds (the same hits plus their 0.6 m shadow) is reported on its own line, wall and
-thread CPU. Thread pools must be limited to one thread before numpy is imported: the
-``scp-bench`` entry point (companion/cli/bench.py) sets OMP/OPENBLAS/MKL_NUM_THREADS=1.
+daemon builds (the same hits plus their 0.6 m shadow) and of the default geodesic goal term are
+reported on lines of their own, wall and thread CPU, and the performance targets (``TARGETS``)
+are printed with PASS or MISS. Thread pools must be limited to one thread before numpy is
+imported: the ``scp-bench`` entry point (companion/cli/bench.py) sets
+OMP/OPENBLAS/MKL_NUM_THREADS=1.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from companion.planner import (
     ScanDistanceField,
     make_planner,
 )
+from companion.planner.goal import GeodesicGoal
 
 BEAMS = 360
 RANGE_MAX_M = 12.0
@@ -153,27 +156,61 @@ def run(repeats: int) -> dict:
             row[f"{name}_hz"] = round(1.0 / med, 1)
             row[f"{name}_cpu_ms"] = round(float(np.median(cpu)) * 1e3, 3)
         rows.append(row)
-    build_wall, build_cpu = time_field_build(shadowed, max(repeats, 10))
-    return {
+    build_wall, build_cpu = _median_times(
+        lambda: ScanDistanceField.from_points(shadowed, START_NED_M[:2]), max(repeats, 10))
+    geo_wall, geo_cpu = _median_times(lambda: _geodesic_build(field), max(repeats, 10))
+    result = {
         "repeats": repeats,
         "cylinders": len(cylinders),
         "scan_points": len(points),
         "shadowed_points": len(shadowed),
         "field_build_ms": round(build_wall * 1e3, 3),
         "field_build_cpu_ms": round(build_cpu * 1e3, 3),
+        "geodesic_build_ms": round(geo_wall * 1e3, 3),
+        "geodesic_build_cpu_ms": round(geo_cpu * 1e3, 3),
         "rows": rows,
     }
+    result["targets"] = targets(result)
+    return result
 
 
-def time_field_build(points_ne_m: np.ndarray, repeats: int) -> tuple[float, float]:
-    """Median (wall s, thread CPU s) of ScanDistanceField.from_points on the default grid."""
+def _geodesic_build(field: ScanDistanceField) -> GeodesicGoal:
+    """The default planner's geodesic goal term at the start pose (once per plan() call)."""
+    p = PlannerConfig().cost
+    return GeodesicGoal.build(field, GOAL_NED_M, START_NED_M[:2], np.asarray(p.goal_weight),
+                              p.collision_distance_m + p.goal_grid_margin_m,
+                              p.goal_grid_half_width_m, p.goal_grid_resolution_m,
+                              p.goal_grid_clearance_weight, p.goal_grid_clearance_width_m)
+
+
+def _median_times(build, repeats: int) -> tuple[float, float]:
+    """Median (wall s, thread CPU s) of ``repeats`` calls of build()."""
     wall, cpu = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.thread_time()
-        ScanDistanceField.from_points(points_ne_m, START_NED_M[:2])
+        build()
         wall.append(time.perf_counter() - t0)
         cpu.append(time.thread_time() - c0)
     return float(np.median(wall)), float(np.median(cpu))
+
+
+# (what, row label or result key, limit ms): the performance issue's targets, scan field
+TARGETS = (
+    ("SCP-MPPI K=50 L=3, numeric gradient", "SCP-MPPI K=50 M=4 L=3 numeric", 4.0),
+    ("SCP-MPPI K=50 L=3, analytic gradient", "SCP-MPPI K=50 M=4 L=3 analytic", 1.5),
+    ("distance field from a scan", "field_build_ms", 0.5),
+    ("geodesic goal build", "geodesic_build_ms", 1.0),
+)
+
+
+def targets(result: dict) -> list[dict]:
+    """Each target with the measured median (ms) and whether it is met."""
+    by_label = {r["planner"]: r["scan_field_ms"] for r in result["rows"]}
+    out = []
+    for what, key, limit_ms in TARGETS:
+        got = by_label[key] if key in by_label else result[key]
+        out.append({"target": what, "limit_ms": limit_ms, "ms": got, "met": got <= limit_ms})
+    return out
 
 
 def format_table(result: dict) -> str:
@@ -184,6 +221,8 @@ def format_table(result: dict) -> str:
         f"scan field from {result['scan_points']} hits",
         f"field build with {SHADOW_DEPTH_M} m shadow ({result['shadowed_points']} points, "
         f"default grid): {result['field_build_ms']} ms wall, {result['field_build_cpu_ms']} ms cpu",
+        f"geodesic goal build (default grid): {result['geodesic_build_ms']} ms wall, "
+        f"{result['geodesic_build_cpu_ms']} ms cpu",
         head,
         "-" * len(head),
     ]
@@ -196,6 +235,10 @@ def format_table(result: dict) -> str:
             )
         )
     lines.append("ms: median wall time per step; Hz = 1000 / ms; cpu: median thread CPU ms")
+    lines.append("targets (scan field, median wall ms):")
+    for t in result["targets"]:
+        lines.append(f"  {'PASS' if t['met'] else 'MISS'}  {t['target']:40s} "
+                     f"{t['ms']:8.2f} <= {t['limit_ms']:g}")
     return "\n".join(lines)
 
 

@@ -1,4 +1,5 @@
-"""SCP-MPPI and baselines: pure numpy/scipy, no MAVLink, no simulator.
+"""SCP-MPPI and baselines: numpy/scipy with compiled (numba) hot loops, no MAVLink, no
+simulator.
 
     planner = make_planner(PlannerConfig(kind="scp_svgd"), np.random.default_rng(0))
     result = planner.plan(PlannerState(pos, vel), goal_ned_m, CylinderDistance(cylinders))
@@ -8,12 +9,14 @@
 Modules: params (parameter dataclasses), dynamics (linear point mass), spline (T x M matrix),
 cost (the paper's terms), goal (the geodesic cost-to-go goal term, beyond the paper),
 obstacles (distance interface, cylinders, scan field), svgd, mppi
-(the shared loop, vanilla MPPI), scp (SCP-MPPI with and without SVGD), memory (the heap
-setting a planner applies once so large steps reuse their temporaries).
+(the shared loop, vanilla MPPI), scp (SCP-MPPI with and without SVGD), kernels (the compiled
+hot loops; ``warm_up`` compiles them before the first plan), memory (the heap setting a
+planner applies once so large steps reuse their temporaries).
 """
 
 import numpy as np
 
+from companion.planner.kernels import warm_up
 from companion.planner.mppi import MppiPlanner
 from companion.planner.obstacles import CylinderDistance, ObstacleDistance, ScanDistanceField
 from companion.planner.params import (
@@ -58,4 +61,5 @@ __all__ = [
     "ScpSvgdPlanner",
     "SvgdParams",
     "make_planner",
+    "warm_up",
 ]

@@ -21,51 +21,12 @@ horizontal straight-line distance.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from companion.errors import PlannerError
+from companion.planner.kernels import grid_dijkstra
 from companion.planner.obstacles import ObstacleDistance, distance_ne
-
-_SQRT2 = float(np.sqrt(2.0))
-
-
-@lru_cache(maxsize=4)
-def _grid_edges(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """8-connected edges of an n x n node grid in CSR order.
-
-    Returns (indptr (n*n+1,), dst (E,), length_cells (E,), src (E,), corners (E, 2)): corners
-    are the two orthogonal neighbours a diagonal edge passes between (both = dst for a straight
-    edge), so a diagonal is open only when both are free.
-    """
-    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    src_l, dst_l, len_l, c1_l, c2_l = [], [], [], [], []
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            if di == 0 and dj == 0:
-                continue
-            ok = (ii + di >= 0) & (ii + di < n) & (jj + dj >= 0) & (jj + dj < n)
-            si, sj = ii[ok], jj[ok]
-            src = si * n + sj
-            dst = (si + di) * n + (sj + dj)
-            src_l.append(src)
-            dst_l.append(dst)
-            len_l.append(np.full(src.shape, _SQRT2 if di and dj else 1.0))
-            c1_l.append((si + di) * n + sj if di and dj else dst)
-            c2_l.append(si * n + (sj + dj) if di and dj else dst)
-    src = np.concatenate(src_l)
-    order = np.argsort(src, kind="stable")
-    src = src[order]
-    dst = np.concatenate(dst_l)[order]
-    length = np.concatenate(len_l)[order]
-    corners = np.stack([np.concatenate(c1_l)[order], np.concatenate(c2_l)[order]], axis=1)
-    indptr = np.zeros(n * n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src, minlength=n * n), out=indptr[1:])
-    return indptr, dst, length, src, corners
 
 
 class GeodesicGoal:
@@ -145,9 +106,8 @@ class GeodesicGoal:
             seeds = np.flatnonzero(border.ravel() & free)
             cells = np.stack(np.divmod(seeds, n), axis=1)
         seed_cells = np.hypot(*(cells - goal_grid).T)  # (S,) straight line to the goal
-        values = (
-            cls._dijkstra(free, n, seeds, seed_cells, factor) * resolution_m
-        )  # (n, n), inf: not reached
+        values = grid_dijkstra(free, n, seeds, seed_cells, factor).reshape(n, n) * resolution_m
+        # (n, n), inf: not reached
         reached = np.isfinite(values)
         if not reached.any():
             values = np.hypot(
@@ -158,30 +118,11 @@ class GeodesicGoal:
             values = values[ri, rj] + dist_cells * resolution_m
         return cls(values, origin, resolution_m, goal, weight_ned)
 
-    @staticmethod
-    def _dijkstra(
-        free: np.ndarray, n: int, seeds: np.ndarray, seed_cells: np.ndarray,
-        factor: np.ndarray,
-    ) -> np.ndarray:
-        """Path length in cells (n, n) from the virtual source (node n*n) through free nodes."""
-        indptr, dst, length, src, corners = _grid_edges(n)
-        open_edge = free[src] & free[dst] & free[corners[:, 0]] & free[corners[:, 1]]
-        # inf: a closed edge is never relaxed; an open one costs its length times the mean
-        # clearance factor of its two nodes
-        data = np.where(open_edge, length * 0.5 * (factor[src] + factor[dst]), np.inf)
-        grid = n * n
-        graph = csr_matrix(
-            (
-                np.concatenate([data, seed_cells]),
-                np.concatenate([dst, seeds]),
-                np.concatenate([indptr, [indptr[-1] + len(seeds)]]),
-            ),
-            shape=(grid + 1, grid + 1),
-        )
-        dist = dijkstra(graph, directed=True, indices=grid)  # (n*n + 1,)
-        dist = dist[:grid]
-        dist[~free] = np.inf
-        return dist.reshape(n, n)
+    def kernel_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """The grid as the compiled kernels read it: coefficients (n*n, 4) and (n, origin
+        north, origin east, 1 / resolution, resolution) in m."""
+        return self._coef, np.array([self._n, *self.origin_ne_m, self._inv_res,
+                                     self.resolution_m])
 
     def _locate(self, north_m: np.ndarray, east_m: np.ndarray):
         """Cell coefficients (..., 4), in-cell fractions (fn, fe) and the distance (m) the

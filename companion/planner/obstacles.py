@@ -188,6 +188,12 @@ class ScanDistanceField:
         values *= resolution_m  # at most the grid diagonal, far below FAR_DISTANCE_M
         return cls(values, origin, resolution_m)
 
+    def kernel_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The grid as the compiled kernels read it: coefficients (nx*ny, 4) float32, shape
+        (nx, ny), and (origin north, origin east, 1 / resolution, resolution) in m."""
+        grid = np.array([*self.origin_ne_m, self._inv_res, self.resolution_m])
+        return self._coef, np.array(self._shape, dtype=np.int64), grid
+
     def _locate(self, north_m: np.ndarray, east_m: np.ndarray):
         """Bilinear coefficients (..., 4) of each point's cell, its in-cell fractions (fn, fe)
         and how far (grid units) the clamp to the grid moved it north and east (each None when

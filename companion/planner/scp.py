@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.planner.cost import speed_cost_from_speed
+from companion.planner.kernels import fd_ne_costs, fd_speed_costs
 from companion.planner.mppi import MppiPlanner, Samples, StepContext
-from companion.planner.obstacles import distance_ne
+from companion.planner.obstacles import ScanDistanceField, distance_ne
 from companion.planner.params import PlannerConfig
 from companion.planner.spline import knot_times_s, spline_matrix
 from companion.planner.svgd import grad_log_likelihood, svgd_direction
+
+_NO_GRID = np.zeros((0, 4))  # fd_ne_costs without a geodesic term
 
 
 class ScpPlanner(MppiPlanner):
@@ -79,7 +81,8 @@ class ScpSvgdPlanner(ScpPlanner):
         Perturbing theta[m, j] by h moves pos[:, 1:, j] by h G[1:, m] and ctrl[:, :, j] by
         h B[:, m], so no rollout is redone. The goal and control terms are quadratic per axis:
         their change is 2h sum_t G e + h^2 sum_t G^2 (exact, no lookup). The speed term is
-        re-evaluated on the moved speeds |u + h B e_j|; the distance terms need new lookups
+        re-evaluated on the moved speeds |u + h B e_j| (``kernels.fd_speed_costs``); the
+        distance terms need new lookups
         only for north/east moves (the distance ignores down, so a down move changes nothing),
         and each moves one coordinate, so the other is shared (``distance_ne``, (K, M, T)).
         With the geodesic goal only its down part is quadratic; its north/east part is looked
@@ -87,7 +90,7 @@ class ScpSvgdPlanner(ScpPlanner):
         """
         h = self.config.svgd.fd_step_m_s
         p = self.cost_params
-        cost, q, r = self._cost, self._cost.q, self._cost.r
+        q, r = self._cost.q, self._cost.r
         pos, ctrl = samples.pos, samples.ctrl
         G = self.rollout_matrix[1:].T  # (M, T)
         B = self.spline.T  # (M, T)
@@ -96,27 +99,35 @@ class ScpSvgdPlanner(ScpPlanner):
         quadratic = goal_q * (
             2 * h * (G @ err) + h * h * (G * G).sum(axis=1)[:, None]
         ) + 0.5 * r * (2 * h * (B @ ctrl) + h * h * (B * B).sum(axis=1)[:, None])
-        umax, w_v = p.speed_max_m_s, p.speed_weight_s_m
-        speed2 = np.einsum("ktj,ktj->kt", ctrl, ctrl)  # (K, T)
-        ctrl_jt = np.ascontiguousarray(ctrl.transpose(0, 2, 1))  # (K, 3, T)
-        base_speed = speed_cost_from_speed(np.sqrt(speed2), umax, w_v)[:, None]  # (K, 1)
-        speed = np.empty_like(quadratic)  # (K, M, 3)
-        # one control point at a time keeps the (K, 3, T) temporaries in cache
-        for m, hB in enumerate(h * B):
-            moved2 = 2 * ctrl_jt + hB  # (K, 3, T): |u + h B e_j|^2 = |u|^2 + h B (2 u_j + h B)
-            moved2 *= hB
-            moved2 += speed2[:, None, :]
-            speed[:, m, :] = speed_cost_from_speed(np.sqrt(moved2, out=moved2), umax, w_v)
-        speed -= base_speed[:, :, None]
+        speed = fd_speed_costs(np.ascontiguousarray(ctrl), np.ascontiguousarray(h * B),
+                               p.speed_max_m_s, p.speed_weight_s_m)  # (K, M, 3)
         hG = h * G  # (M, T) north or east move of every predicted state
+        quadratic[:, :, :2] += self._moved_ne_costs(ctx, pos, hG, samples.d)
+        return (quadratic + speed) / h
+
+    def _moved_ne_costs(
+        self, ctx: StepContext, pos: np.ndarray, hG: np.ndarray, d: np.ndarray
+    ) -> np.ndarray:
+        """Change of the distance terms and the geodesic's horizontal term, (K, M, 2), when
+        every state moves by hG (M, T) north ([..., 0]) or east ([..., 1]). On the scan
+        field one compiled pass (``kernels.fd_ne_costs``); on any other obstacle model numpy."""
+        cost, geo = self._cost, ctx.geodesic
+        if isinstance(ctx.obstacles, ScanDistanceField):
+            p = self.cost_params
+            terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
+                              p.collision_cost])
+            gcoef, ggrid = (_NO_GRID, np.zeros(5)) if geo is None else geo.kernel_grid()
+            return fd_ne_costs(np.ascontiguousarray(pos[:, 1:, 0]),
+                               np.ascontiguousarray(pos[:, 1:, 1]),
+                               np.ascontiguousarray(hG), *ctx.obstacles.kernel_grid(), terms,
+                               gcoef, ggrid, geo.weight_h if geo is not None else 0.0)
         north, east = pos[:, None, 1:, 0], pos[:, None, 1:, 1]  # (K, 1, T)
-        base = cost.obstacle_part(samples.d)[:, None]  # (K, 1)
-        obstacle = np.zeros_like(quadratic)
-        obstacle[:, :, 0] = cost.obstacle_part(distance_ne(ctx.obstacles, north + hG, east)) - base
-        obstacle[:, :, 1] = cost.obstacle_part(distance_ne(ctx.obstacles, north, east + hG)) - base
-        geo = ctx.geodesic
+        base = cost.obstacle_part(d)[:, None]  # (K, 1)
+        out = np.empty((len(pos), len(hG), 2))
+        out[:, :, 0] = cost.obstacle_part(distance_ne(ctx.obstacles, north + hG, east)) - base
+        out[:, :, 1] = cost.obstacle_part(distance_ne(ctx.obstacles, north, east + hG)) - base
         if geo is not None:
             base_goal = geo.horizontal_cost_ne(pos[:, 1:, 0], pos[:, 1:, 1])[:, None]  # (K, 1)
-            obstacle[:, :, 0] += geo.horizontal_cost_ne(north + hG, east) - base_goal
-            obstacle[:, :, 1] += geo.horizontal_cost_ne(north, east + hG) - base_goal
-        return (quadratic + speed + obstacle) / h
+            out[:, :, 0] += geo.horizontal_cost_ne(north + hG, east) - base_goal
+            out[:, :, 1] += geo.horizontal_cost_ne(north, east + hG) - base_goal
+        return out

@@ -189,6 +189,9 @@ def test_px4_flies_forest_a_to_the_goal(tmp_path):
     s = check_clean_arrival(f, f.wait())
     assert s["path_length_m"] >= 17.0 and s["planner_hz_median"] > 3
     assert s["min_clearance_m"] is not None and s["min_clearance_m"] > 0.0
+    # the daemon's own CPU, whole run and per second of flight (one core = 1.0)
+    assert s["cpu_s"] > 0.0 and 0.0 < s["cpu_share"] < 1.0
+    assert s["setpoint_gap_max_ms"] < 250.0
 
 
 @pytest.mark.slow

@@ -109,6 +109,7 @@ def test_flies_to_goal_around_obstacle(tmp_path):
     s = rig.daemon.summary("reached")
     assert s["reached"] and s["exit_code"] == 0 and s["path_length_m"] > 7.5
     assert 0.0 < s["min_clearance_m"] < 5.0 and s["planner_hz_median"] > 5
+    assert s["cpu_s"] > 0.0 and s["cpu_share"] > 0.0
     rig.daemon.flightlog.close()
     kinds = {r["kind"] for r in read_flight_log(rig.log_path)}
     assert {"state", "setpoint", "odometry", "scan", "plan"} <= kinds

@@ -1,0 +1,255 @@
+"""Compiled (numba) kernels for the planner's hot loops, each the fused form of numpy code
+that stays in the planner as the general path and the tests' oracle:
+
+- ``fd_speed_costs``: the speed term's part of that gradient, every control moved;
+- ``fd_ne_costs``: the distance-dependent part of SCP's forward-difference gradient
+  (``ScpSvgdPlanner._numeric_gradient``): every state moved north or east by h G[m], looked up
+  in the scan field and the geodesic grid, and summed per sample, without (K, M, T)
+  temporaries;
+- ``grid_dijkstra``: the geodesic goal's cost-to-go over its 8-connected grid
+  (``goal.dijkstra_csgraph`` builds the same graph for scipy).
+
+Lookups are the bilinear cell formulas of ``ScanDistanceField`` and ``GeodesicGoal``: the
+same coefficients, the same clamp to the grid plus the distance from it, float64 arithmetic.
+Sums run in sample order, so results agree with numpy's pairwise sums to rounding (~1e-12
+relative), not bit for bit. Compiled on first use and cached on disk (``NUMBA_CACHE_DIR``;
+the systemd unit points it at its ``CacheDirectory``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_SQRT2 = math.sqrt(2.0)
+
+
+@njit(cache=True, inline="always")
+def _bilinear(coef, stride, top_i, top_j, last_i, last_j, origin_n, origin_e, inv_res, res,
+              north, east):
+    """One bilinear lookup: (value, d/dnorth, d/deast, inside) at a point, with the clamp to
+    the grid and the distance from it added outside (then the slopes are not used).
+
+    coef (cells, 4) of a grid with ``stride`` columns; the clamp keeps grid coordinates in
+    [0, top]; cells are indexed up to ``last`` (ScanDistanceField pads its last row and column:
+    last = top; GeodesicGoal does not: last = top - 1)."""
+    gn = (north - origin_n) * inv_res
+    ge = (east - origin_e) * inv_res
+    cn = min(max(gn, 0.0), top_i)
+    ce = min(max(ge, 0.0), top_j)
+    i = min(int(cn), last_i)
+    j = min(int(ce), last_j)
+    fn = cn - i
+    fe = ce - j
+    c = coef[i * stride + j]
+    c0, c1, c2, c3 = np.float64(c[0]), np.float64(c[1]), np.float64(c[2]), np.float64(c[3])
+    v = ((c3 * fn + c2) * fe + c0) + c1 * fn
+    on = gn - cn
+    oe = ge - ce
+    if on != 0.0 or oe != 0.0:
+        v += math.sqrt(on * on + oe * oe) * res
+    inside = gn >= 0.0 and ge >= 0.0 and gn < top_i and ge < top_j  # slopes hold nearby
+    return v, fn, fe, (c1 + c3 * fe) * inv_res, (c2 + c3 * fn) * inv_res, inside
+
+
+@njit(cache=True, inline="always")
+def _obstacle_term(d, w_d, min_d, collision_d, collision_cost):
+    """One step of TrajectoryCost.obstacle_part: w_d / max(d, min_d) + collision."""
+    s = w_d / max(d, min_d)
+    if d <= collision_d:
+        s += collision_cost
+    return s
+
+
+@njit(cache=True, nogil=True)
+def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_grid, q_h):
+    """Change of the distance terms (and, with a geodesic grid, of Q_h sum_t geo^2) when
+    every state of sample k moves by hG[m] north (axis 0) or east (axis 1): (K, M, 2).
+
+    north, east (K, T): predicted states pos[:, 1:]; hG (M, T); fcoef (nx*ny, 4) float32,
+    f_shape (nx, ny), f_grid (origin_n, origin_e, inv_res, res); cost_terms (w_d, min_d,
+    collision_d, collision_cost); gcoef (n*n, 4) with g_grid (n, origin_n, origin_e, inv_res,
+    res), or an empty gcoef for no geodesic term. A move that stays inside its cell changes a
+    bilinear value by move x slope (exactly, up to rounding); one that leaves it is looked up.
+    """
+    K, T = north.shape
+    M = hG.shape[0]
+    ny = f_shape[1]
+    f_ti, f_tj = f_shape[0] - 1.0, f_shape[1] - 1.0
+    f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
+    f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
+    w_d, min_d, col_d, col_c = cost_terms[0], cost_terms[1], cost_terms[2], cost_terms[3]
+    geo = gcoef.shape[0] > 0
+    gn_ = int(g_grid[0]) if geo else 2
+    g_top = gn_ - 1.0
+    g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
+    out = np.zeros((K, M, 2))
+    for k in range(K):
+        for t in range(T):
+            n0, e0 = north[k, t], east[k, t]
+            d, fn, fe, sn, se, inside = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on,
+                                                  f_oe, f_inv, f_res, n0, e0)
+            base = _obstacle_term(d, w_d, min_d, col_d, col_c)
+            g = gfn = gfe = gsn = gse = 0.0
+            g_inside = False
+            if geo:
+                g, gfn, gfe, gsn, gse, g_inside = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2,
+                                                            gn_ - 2, g_on, g_oe, g_inv, g_res,
+                                                            n0, e0)
+                base += q_h * g * g
+            for m in range(M):
+                move = hG[m, t]
+                for axis in range(2):
+                    f_cell = (fn if axis == 0 else fe) + move * f_inv
+                    if inside and 0.0 < f_cell < 1.0:
+                        d1 = d + move * (sn if axis == 0 else se)
+                    else:
+                        d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
+                                       f_res, n0 + (move if axis == 0 else 0.0),
+                                       e0 + (move if axis == 1 else 0.0))[0]
+                    s = _obstacle_term(d1, w_d, min_d, col_d, col_c)
+                    if geo:
+                        g_cell = (gfn if axis == 0 else gfe) + move * g_inv
+                        if g_inside and 0.0 < g_cell < 1.0:
+                            g1 = g + move * (gsn if axis == 0 else gse)
+                        else:
+                            g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on,
+                                           g_oe, g_inv, g_res, n0 + (move if axis == 0 else 0.0),
+                                           e0 + (move if axis == 1 else 0.0))[0]
+                        s += q_h * g1 * g1
+                    out[k, m, axis] += s - base
+    return out
+
+
+@njit(cache=True, inline="always")
+def _speed_term(speed, speed_max, w_v):
+    """One step of cost.speed_cost_from_speed: C(u) = 1 + w_v (|u| - u_max) above u_max."""
+    return 1.0 + w_v * (speed - speed_max) if speed > speed_max else 0.0
+
+
+@njit(cache=True, nogil=True)
+def fd_speed_costs(ctrl, hB, speed_max, w_v):
+    """Change of the speed term sum_t C(u_t) when control point m moves by h along axis j,
+    i.e. every u_t by hB[m, t] e_j: (K, M, 3). ctrl (K, T, 3) m/s, hB (M, T)."""
+    K, T, _ = ctrl.shape
+    M = hB.shape[0]
+    out = np.zeros((K, M, 3))
+    for k in range(K):
+        for t in range(T):
+            u0, u1, u2 = ctrl[k, t, 0], ctrl[k, t, 1], ctrl[k, t, 2]
+            sq = u0 * u0 + u1 * u1 + u2 * u2
+            base = _speed_term(math.sqrt(sq), speed_max, w_v)
+            for m in range(M):
+                b = hB[m, t]
+                # |u + b e_j|^2 = |u|^2 + b (2 u_j + b)
+                out[k, m, 0] += _speed_term(math.sqrt(sq + b * (2.0 * u0 + b)), speed_max,
+                                            w_v) - base
+                out[k, m, 1] += _speed_term(math.sqrt(sq + b * (2.0 * u1 + b)), speed_max,
+                                            w_v) - base
+                out[k, m, 2] += _speed_term(math.sqrt(sq + b * (2.0 * u2 + b)), speed_max,
+                                            w_v) - base
+    return out
+
+
+@njit(cache=True, inline="always")
+def _heap_push(keys, nodes, size, key, node):
+    """Push (key, node) onto the binary min-heap in keys[:size], nodes[:size]; new size."""
+    i = size
+    while i > 0:
+        parent = (i - 1) >> 1
+        if keys[parent] <= key:
+            break
+        keys[i] = keys[parent]
+        nodes[i] = nodes[parent]
+        i = parent
+    keys[i] = key
+    nodes[i] = node
+    return size + 1
+
+
+@njit(cache=True, inline="always")
+def _heap_pop(keys, nodes, size):
+    """Remove the smallest entry of the heap (the caller read it at index 0); new size."""
+    size -= 1
+    key, node = keys[size], nodes[size]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and keys[child + 1] < keys[child]:
+            child += 1
+        if key <= keys[child]:
+            break
+        keys[i] = keys[child]
+        nodes[i] = nodes[child]
+        i = child
+    keys[i] = key
+    nodes[i] = node
+    return size
+
+
+@njit(cache=True, nogil=True)
+def grid_dijkstra(free, n, seeds, seed_cells, factor):
+    """Path length in cells (n*n,) from a virtual source joined to ``seeds`` (with costs
+    ``seed_cells``) through the free nodes of an n x n grid, 8-connected; a diagonal step is
+    open only when both nodes it passes between are free; a step costs its length times the
+    mean ``factor`` of its two nodes. Unreached and blocked nodes: inf."""
+    cells = n * n
+    dist = np.full(cells, np.inf)
+    done = np.zeros(cells, dtype=np.bool_)
+    capacity = 8 * cells + seeds.shape[0]  # every node is pushed at most once per neighbour
+    keys = np.empty(capacity)
+    nodes = np.empty(capacity, dtype=np.int64)
+    size = 0
+    for s in range(seeds.shape[0]):
+        node = seeds[s]
+        if seed_cells[s] < dist[node]:
+            dist[node] = seed_cells[s]
+            size = _heap_push(keys, nodes, size, seed_cells[s], node)
+    while size > 0:
+        d, node = keys[0], nodes[0]
+        size = _heap_pop(keys, nodes, size)
+        if done[node]:
+            continue
+        done[node] = True
+        i, j = node // n, node % n
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                if di == 0 and dj == 0:
+                    continue
+                a, b = i + di, j + dj
+                if a < 0 or a >= n or b < 0 or b >= n:
+                    continue
+                nb = a * n + b
+                if done[nb] or not free[nb]:
+                    continue
+                if di != 0 and dj != 0:
+                    if not (free[a * n + j] and free[i * n + b]):
+                        continue
+                    step = _SQRT2
+                else:
+                    step = 1.0
+                nd = d + step * 0.5 * (factor[node] + factor[nb])
+                if nd < dist[nb]:
+                    dist[nb] = nd
+                    size = _heap_push(keys, nodes, size, nd, nb)
+    for node in range(cells):
+        if not free[node]:
+            dist[node] = np.inf
+    return dist
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel with the argument types the planner
+    passes, so that the first plan does not pay for it."""
+    pts = np.zeros((1, 2))
+    fcoef = np.zeros((4, 4), dtype=np.float32)
+    fd_ne_costs(pts, pts, np.zeros((1, 2)), fcoef, np.array([2, 2], dtype=np.int64),
+                np.array([0.0, 0.0, 1.0, 1.0]), np.ones(4), np.zeros((4, 4)),
+                np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
+    fd_speed_costs(np.zeros((1, 2, 3)), np.zeros((1, 2)), 1.0, 1.0)
+    grid_dijkstra(np.ones(4, dtype=np.bool_), 2, np.zeros(1, dtype=np.int64), np.zeros(1),
+                  np.ones(4))

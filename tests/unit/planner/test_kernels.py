@@ -1,0 +1,107 @@
+"""The compiled kernels return what the numpy / scipy forms return, on seeded inputs."""
+
+import numpy as np
+import pytest
+
+from companion.planner import PlannerConfig, PlannerState, ScanDistanceField, make_planner
+from companion.planner.goal import GeodesicGoal
+from companion.planner.kernels import fd_speed_costs, grid_dijkstra
+from companion.planner.mppi import StepContext
+from tests.unit.planner import oracles
+
+GOAL_NED_M = np.array([14.0, 1.0, -2.0])
+
+
+class Generic:
+    """The field behind the bare ObstacleDistance protocol: the planners' numpy path."""
+
+    def __init__(self, field: ScanDistanceField) -> None:
+        self.field = field
+
+    def distance(self, pts):
+        return self.field.distance(pts)
+
+    def distance_and_gradient(self, pts):
+        return self.field.distance_and_gradient(pts)
+
+
+def _forest_field(rng: np.random.Generator) -> ScanDistanceField:
+    """A field from the surface points of 25 random trunks, around the origin."""
+    centres = rng.uniform([-4.0, -8.0], [16.0, 8.0], size=(25, 2))
+    centres = centres[np.hypot(*centres.T) > 2.0]
+    angles = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    ring = 0.4 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    return ScanDistanceField.from_points((centres[:, None, :] + ring).reshape(-1, 2), np.zeros(2))
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("goal_inside", [True, False])
+def test_grid_dijkstra_matches_scipy(seed, goal_inside):
+    rng = np.random.default_rng(seed)
+    n = 40
+    free = rng.uniform(size=n * n) > 0.3
+    factor = 1.0 + 4.0 * rng.uniform(size=n * n) ** 2
+    if goal_inside:
+        seeds = np.array([n * 20 + 20, n * 20 + 21, n * 21 + 20, n * 21 + 21])
+        free[seeds] = True
+    else:
+        border = np.zeros((n, n), dtype=bool)
+        border[[0, -1], :] = border[:, [0, -1]] = True
+        seeds = np.flatnonzero(border.ravel() & free)
+    seed_cells = rng.uniform(0.0, 3.0, size=len(seeds))
+    got = grid_dijkstra(free, n, seeds, seed_cells, factor)
+    want = oracles.dijkstra_csgraph(free, n, seeds, seed_cells, factor)
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+    assert np.isinf(want).sum() > 0 and np.isfinite(want).sum() > n * n // 3
+    np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], rtol=1e-12)
+
+
+@pytest.mark.parametrize("geodesic", [True, False])
+def test_fused_numeric_gradient_matches_numpy(rng, geodesic):
+    field = _forest_field(rng)
+    planner = make_planner(PlannerConfig(), np.random.default_rng(0))
+    geo = None
+    if geodesic:
+        geo = GeodesicGoal.build(field, GOAL_NED_M, np.zeros(2), planner._cost.q, 0.5, 15.0,
+                                 0.25, 4.0, 0.5)
+    K, T, M = 50, 150, 4
+    pos = np.zeros((K, T + 1, 3))
+    # states spread over the forest, some past the grid's edge (the clamp) and some inside
+    # the collision distance of a trunk
+    pos[:, 1:, :2] = rng.uniform([-20.0, -20.0], [20.0, 20.0], size=(K, T, 2))
+    hG = 0.01 * rng.uniform(size=(M, T))
+    d = planner._cost.distances(pos, field)
+    assert (d <= planner.cost_params.collision_distance_m).any()
+    assert (np.abs(pos[:, 1:, :2]) > 15.0).any()
+    ctx = StepContext(np.zeros((T + 1, 3)), GOAL_NED_M, field, geo)
+    fused = planner._moved_ne_costs(ctx, pos, hG, d)
+    generic = planner._moved_ne_costs(
+        StepContext(np.zeros((T + 1, 3)), GOAL_NED_M, Generic(field), geo), pos, hG, d)
+    assert np.abs(generic).max() > 1.0
+    np.testing.assert_allclose(fused, generic, rtol=1e-9, atol=1e-7)
+
+
+def test_fd_speed_costs_match_numpy(rng):
+    ctrl = rng.normal(0.0, 1.2, size=(50, 150, 3))  # about half the controls over 1.5 m/s
+    hB = 0.01 * rng.uniform(-1.0, 1.0, size=(4, 150))
+    got = fd_speed_costs(ctrl, hB, 1.5, 10.0)
+    want = oracles.fd_speed_costs(ctrl, hB, 1.5, 10.0)
+    assert np.abs(want).max() > 1.0  # some moves cross the limit (the step of C's 1)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+def test_plans_on_the_compiled_and_the_numpy_path_agree(rng):
+    field = _forest_field(rng)
+    # a speed limit no sample reaches: projected samples sit exactly on |u| = u_max, where
+    # the speed term steps by 1 and rounding decides the side (the step is tested above)
+    config = PlannerConfig().with_changes(cost={"speed_max_m_s": 6.0})
+    state = PlannerState(np.array([0.0, 0.0, -2.0]), np.array([0.5, 0.0, 0.0]))
+    plans = []
+    for obstacles in (field, Generic(field)):
+        planner = make_planner(config, np.random.default_rng(3))
+        for _ in range(5):
+            result = planner.plan(state, GOAL_NED_M, obstacles)
+            planner.shift(0.1)
+        plans.append(result.controls_ned_m_s)
+    assert np.abs(plans[0]).max() > 0.3
+    np.testing.assert_allclose(plans[0], plans[1], atol=1e-6)
