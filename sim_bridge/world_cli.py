@@ -1,6 +1,8 @@
-"""``scp-sim world``: write a seeded random forest, or show a world's summary.
+"""``scp-sim world``: write a seeded random forest or plantation lattice, or show a world's
+summary.
 
     scp-sim world --random --seed N --out FILE [--density D | --count N]
+    scp-sim world --lattice --gap G --seed N --out FILE [--jitter J]
     scp-sim world --show NAME_OR_PATH
 
 sim_bridge.cli wires this in with ``add_world_parser(subparsers)`` and calls ``run_world``.
@@ -13,7 +15,13 @@ import sys
 
 import numpy as np
 
-from sim_bridge.physics.forest import ForestParams, free_path_exists, random_forest
+from sim_bridge.physics.forest import (
+    ForestParams,
+    LatticeParams,
+    free_path_exists,
+    lattice_forest,
+    random_forest,
+)
 from sim_bridge.physics.world import World, WorldError, load_world, save_world
 
 
@@ -25,13 +33,20 @@ def add_world_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     )
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument("--random", action="store_true", help="generate a random forest")
+    mode.add_argument("--lattice", action="store_true",
+                      help="generate a plantation: staggered rows whose only ways through are "
+                           "gaps of at least --gap metres")
     mode.add_argument("--show", metavar="NAME_OR_PATH", help="print a summary of a world")
     p.add_argument("--seed", type=int, help="random seed (required with --random)")
     p.add_argument("--out", metavar="FILE", help="output YAML path (required with --random)")
     size = p.add_mutually_exclusive_group()
     size.add_argument("--density", type=float, metavar="D", help="trunks per 100 m^2")
     size.add_argument("--count", type=int, metavar="N", help="number of trunks")
-    p.add_argument("--name", help="world name (default random_SEED)")
+    p.add_argument("--gap", type=float, metavar="G",
+                   help="--lattice: smallest trunk surface-to-surface gap, m (default 1.26)")
+    p.add_argument("--jitter", type=float, metavar="J",
+                   help="--lattice: how far each trunk strays from the lattice, m (default 0.1)")
+    p.add_argument("--name", help="world name (default random_SEED or lattice_gG_sSEED)")
     return p
 
 
@@ -41,15 +56,22 @@ def run_world(args: argparse.Namespace) -> int:
         if args.show:
             print(describe_world(load_world(args.show)))
             return 0
+        kind = "--lattice" if args.lattice else "--random"
         if args.seed is None or args.out is None:
-            print("scp-sim world: --random needs --seed N and --out FILE", file=sys.stderr)
+            print(f"scp-sim world: {kind} needs --seed N and --out FILE", file=sys.stderr)
             return 2
-        overrides = {}
-        if args.density is not None:
-            overrides["density_per_100m2"] = args.density
-        if args.count is not None:
-            overrides["count"] = args.count
-        world = random_forest(args.seed, ForestParams(**overrides))
+        if args.lattice:
+            if args.density is not None or args.count is not None:
+                print("scp-sim world: --density and --count go with --random", file=sys.stderr)
+                return 2
+            world = lattice_forest(args.seed, LatticeParams(**_given(
+                gap_m=args.gap, jitter_m=args.jitter)))
+        else:
+            if args.gap is not None or args.jitter is not None:
+                print("scp-sim world: --gap and --jitter go with --lattice", file=sys.stderr)
+                return 2
+            world = random_forest(args.seed, ForestParams(**_given(
+                density_per_100m2=args.density, count=args.count)))
         if args.name:
             world = World(args.name, world.cylinders, world.start, world.goal)
         path = save_world(world, args.out)
@@ -59,6 +81,11 @@ def run_world(args: argparse.Namespace) -> int:
     print(f"wrote {path}")
     print(describe_world(world))
     return 0
+
+
+def _given(**values: object) -> dict[str, object]:
+    """The keyword arguments that were given on the command line (not None)."""
+    return {k: v for k, v in values.items() if v is not None}
 
 
 def describe_world(world: World) -> str:

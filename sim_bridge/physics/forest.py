@@ -1,4 +1,5 @@
-"""Seeded random forests that always leave a way through, and the free-path check itself.
+"""Seeded random forests that always leave a way through, plantation lattices whose only ways
+through are gaps of a chosen width, and the free-path check itself.
 
 A path check rasterises the plane, marks every cell whose centre is within
 ``radius + inflate_m`` of a trunk centre as blocked, and asks whether start and goal lie in
@@ -158,3 +159,67 @@ def _place_trunks(p: ForestParams, rng: np.random.Generator) -> np.ndarray | Non
     out[:, :2] = centres
     out[:, 2] = p.radius_m
     return out
+
+
+@dataclass(frozen=True)
+class LatticeParams:
+    """A plantation: staggered rows of equal trunks whose only ways through are gaps.
+
+    Trunk centres sit on a triangular lattice with rows along east, so every trunk is
+    ``2 radius + gap + 2 jitter`` from its six neighbours and each centre is then moved by up
+    to ``jitter_m`` in any direction: no surface-to-surface gap is below ``gap_m``, and the
+    passages between neighbours (in a row and between rows) are the only ways from start to
+    goal across the rows, which span ``half_width_m`` either side of the start-goal line.
+    """
+
+    gap_m: float = 1.26
+    radius_m: float = 0.75
+    jitter_m: float = 0.1
+    rows_north_m: tuple[float, float] = (3.5, 14.5)  # first and last row at most
+    half_width_m: float = 12.0
+    start: tuple[float, float, float] = (0.0, 0.0, 1.5)
+    goal: tuple[float, float, float] = (18.0, 0.0, 1.5)
+
+    def __post_init__(self) -> None:
+        for name in ("gap_m", "radius_m", "half_width_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        if not (isinstance(self.jitter_m, int | float) and 0.0 <= self.jitter_m < 1.0):
+            raise ValueError(f"jitter_m must be in [0, 1), got {self.jitter_m!r}")
+        lo, hi = self.rows_north_m
+        if not (math.isfinite(lo) and math.isfinite(hi) and hi >= lo):
+            raise ValueError(f"rows_north_m must be (first, last) with last >= first, "
+                             f"got {self.rows_north_m}")
+
+
+def lattice_forest(seed: int, params: LatticeParams | None = None, **overrides: Any) -> World:
+    """A seeded plantation (``LatticeParams``); same seed and params, same world.
+
+    Each row's phase is drawn from the seed, so seeds differ in where the gaps fall relative
+    to the start-goal line, and the jitter moves every trunk."""
+    unknown = set(overrides) - {f.name for f in fields(LatticeParams)}
+    if unknown:
+        raise ValueError(f"unknown LatticeParams field(s): {', '.join(sorted(unknown))}")
+    p = replace(params if params is not None else LatticeParams(), **overrides)
+    rng = np.random.default_rng(seed)
+    spacing = 2.0 * p.radius_m + p.gap_m + 2.0 * p.jitter_m  # centre to centre, in a row
+    row_step = spacing * math.sqrt(3.0) / 2.0  # between rows: the same centre distance
+    lo, hi = p.rows_north_m
+    rows = lo + row_step * np.arange(math.floor((hi - lo) / row_step) + 1)
+    phase = rng.uniform(0.0, spacing)
+    centres = []
+    for i, north in enumerate(rows):
+        offset = phase + (spacing / 2.0 if i % 2 else 0.0)
+        east = offset + spacing * np.arange(-math.ceil(p.half_width_m / spacing) - 1,
+                                            math.ceil(p.half_width_m / spacing) + 2)
+        east = east[np.abs(east) <= p.half_width_m]
+        centres.append(np.stack([np.full_like(east, north), east], axis=1))
+    ne = np.vstack(centres)
+    # each centre moves within a disc of jitter_m, less the mm rounding of the saved YAML
+    reach = np.maximum(p.jitter_m - 0.001, 0.0) * np.sqrt(rng.uniform(size=len(ne)))
+    angle = rng.uniform(0.0, 2.0 * np.pi, size=len(ne))
+    ne = np.round(ne + reach[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1), 3)
+    cyl = np.hstack([ne, np.full((len(ne), 1), p.radius_m)])
+    name = f"lattice_g{p.gap_m:g}_s{seed}"
+    return World(name, cyl, np.array(p.start, dtype=float), np.array(p.goal, dtype=float))

@@ -5,7 +5,12 @@ import argparse
 import numpy as np
 import pytest
 
-from sim_bridge.physics.forest import ForestParams, free_path_exists, random_forest
+from sim_bridge.physics.forest import (
+    ForestParams,
+    free_path_exists,
+    lattice_forest,
+    random_forest,
+)
 from sim_bridge.physics.world import World, WorldError, load_world
 from sim_bridge.world_cli import add_world_parser, run_world
 
@@ -80,3 +85,58 @@ def test_cli_show_and_errors(tmp_path, capsys):
                             str(tmp_path / "x.yaml"), "--density", "-1"])) == 2
     err = capsys.readouterr().err
     assert "no such world" in err and "--out FILE" in err and "density_per_100m2" in err
+
+
+# ------------------------------------------------------------------------- lattice forests
+LATTICE_BAND = (-2.0, 20.0, -11.0, 11.0)  # start to goal, inside the rows' east extent
+
+
+def _min_surface_gap(world) -> float:
+    c = world.cylinders
+    gap = np.hypot(c[:, None, 0] - c[None, :, 0], c[:, None, 1] - c[None, :, 1])
+    gap -= c[:, None, 2] + c[None, :, 2]
+    np.fill_diagonal(gap, np.inf)
+    return float(gap.min())
+
+
+@pytest.mark.parametrize("gap_m", [1.2, 1.5, 1.8])
+@pytest.mark.parametrize("seed", range(3))
+def test_lattice_gaps_are_the_only_ways_through(gap_m, seed):
+    world = lattice_forest(seed, gap_m=gap_m)
+    assert world.name == f"lattice_g{gap_m:g}_s{seed}"
+    assert gap_m <= _min_surface_gap(world) <= gap_m + 0.2  # jitter 0.1: within 2 x 0.1
+    assert world.clearance_m(world.start[:2]) > 1.5 and world.clearance_m(world.goal[:2]) > 1.5
+    # a corridor a little narrower than the gap crosses the rows, a wider one does not
+    assert free_path_exists(world, gap_m / 2 - 0.03, bounds_ne_m=LATTICE_BAND)
+    assert not free_path_exists(world, gap_m / 2 + 0.15, bounds_ne_m=LATTICE_BAND)
+
+
+def test_lattice_is_seeded():
+    a, b = lattice_forest(4, gap_m=1.3), lattice_forest(4, gap_m=1.3)
+    np.testing.assert_array_equal(a.cylinders, b.cylinders)
+    assert not np.array_equal(a.cylinders[:10], lattice_forest(5, gap_m=1.3).cylinders[:10])
+
+
+@pytest.mark.parametrize("bad", [{"gap_m": 0.0}, {"gap_m": float("nan")}, {"jitter_m": -0.1},
+                                 {"rows_north_m": (10.0, 5.0)}, {"spacing": 2.0}])
+def test_lattice_rejects_bad_parameters(bad):
+    with pytest.raises(ValueError):
+        lattice_forest(0, **bad)
+
+
+def test_cli_lattice_writes_a_loadable_world_and_refuses_mixed_flags(tmp_path, capsys):
+    out = tmp_path / "l.yaml"
+    assert run_world(parse(["world", "--lattice", "--gap", "1.2", "--seed", "2",
+                            "--out", str(out)])) == 0
+    w = load_world(out)
+    assert w.name == "lattice_g1.2_s2"
+    np.testing.assert_array_equal(w.cylinders, lattice_forest(2, gap_m=1.2).cylinders)
+    capsys.readouterr()
+    x = str(tmp_path / "x.yaml")
+    assert run_world(parse(["world", "--lattice", "--gap", "-1", "--seed", "0", "--out", x])) == 2
+    assert run_world(parse(["world", "--lattice", "--count", "9", "--seed", "0", "--out", x])) == 2
+    assert run_world(parse(["world", "--random", "--gap", "1", "--seed", "0", "--out", x])) == 2
+    assert run_world(parse(["world", "--lattice", "--gap", "1.2"])) == 2
+    err = capsys.readouterr().err
+    assert "gap_m must be finite and > 0" in err and "go with --random" in err
+    assert "go with --lattice" in err and "--lattice needs --seed N and --out FILE" in err
