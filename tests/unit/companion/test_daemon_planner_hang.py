@@ -109,7 +109,8 @@ FAKE_PERF = {"t": 0.0}
 
 def test_overrun_plan_is_discarded_and_the_warm_start_reset(monkeypatch):
     monkeypatch.setattr(daemon_mod, "time", types.SimpleNamespace(
-        perf_counter=lambda: FAKE_PERF["t"], monotonic=daemon_mod.time.monotonic))
+        perf_counter=lambda: FAKE_PERF["t"], monotonic=daemon_mod.time.monotonic,
+        process_time=daemon_mod.time.process_time))
     rig = td.Rig()
     planner = CountingPlanner(rig.daemon.planner, overrun_calls={5})
     rig.daemon.planner = planner
