@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.planner.goal import GeodesicGoal
-from companion.planner.obstacles import ObstacleDistance
+from companion.planner.kernels import NO_GEODESIC, field_costs
+from companion.planner.obstacles import ObstacleDistance, ScanDistanceField
 from companion.planner.params import CostParams
 
 
@@ -117,6 +118,36 @@ class TrajectoryCost:
             + speed_cost(ctrl, p.speed_max_m_s, p.speed_weight_s_m)
             + self.obstacle_part(d)
         )
+
+    def score(
+        self,
+        pos: np.ndarray,
+        ctrl: np.ndarray,
+        obstacles: ObstacleDistance,
+        goal_ned_m: np.ndarray,
+        geodesic: GeodesicGoal | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(d (K, T), S (K,)) for rollouts pos (K, T+1, 3), ctrl (K, T, 3): ``distances``
+        then ``from_parts``; on the scan field the lookups and the distance-dependent sums
+        run in one compiled pass (``kernels.field_costs``)."""
+        if not isinstance(obstacles, ScanDistanceField):
+            d = self.distances(pos, obstacles)
+            return d, self.from_parts(pos, ctrl, d, goal_ned_m, geodesic)
+        p = self.params
+        terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
+                          p.collision_cost])
+        gcoef, ggrid = (NO_GEODESIC, np.zeros(5)) if geodesic is None else geodesic.kernel_grid()
+        d, part = field_costs(np.ascontiguousarray(pos[:, 1:, 0]),
+                              np.ascontiguousarray(pos[:, 1:, 1]), *obstacles.kernel_grid(),
+                              terms, gcoef, ggrid,
+                              0.0 if geodesic is None else geodesic.weight_h)
+        if geodesic is None:
+            goal = goal_cost(pos, goal_ned_m, self.q)
+        else:
+            dz = pos[:, 1:, 2] - geodesic.goal_ned_m[2]
+            goal = geodesic.weight_down * np.einsum("kt,kt->k", dz, dz)
+        return d, (goal + control_cost(ctrl, self.r)
+                   + speed_cost(ctrl, p.speed_max_m_s, p.speed_weight_s_m) + part)
 
     def obstacle_part(self, d: np.ndarray) -> np.ndarray:
         """The distance-dependent terms: w_d / d and collisions, (...)."""

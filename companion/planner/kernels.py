@@ -2,6 +2,8 @@
 that stays in the planner as the general path and the tests' oracle:
 
 - ``fd_speed_costs``: the speed term's part of that gradient, every control moved;
+- ``field_costs``: a batch's distances and distance-dependent cost, with the geodesic
+  goal's horizontal part (``TrajectoryCost.score``);
 - ``fd_ne_costs``: the distance-dependent part of SCP's forward-difference gradient
   (``ScpSvgdPlanner._numeric_gradient``): every state moved north or east by h G[m], looked up
   in the scan field and the geodesic grid, and summed per sample, without (K, M, T)
@@ -24,6 +26,7 @@ import numpy as np
 from numba import njit
 
 _SQRT2 = math.sqrt(2.0)
+NO_GEODESIC = np.zeros((0, 4))  # the geodesic coefficients to pass for "no geodesic term"
 
 
 @njit(cache=True, inline="always")
@@ -64,6 +67,39 @@ def _obstacle_term(d, w_d, min_d, collision_d, collision_cost):
 
 
 @njit(cache=True, nogil=True)
+def field_costs(north, east, fcoef, f_shape, f_grid, cost_terms, gcoef, g_grid, q_h):
+    """Distances d (K, T) at the predicted states and, per sample, the distance terms plus
+    (with a geodesic grid) Q_h sum_t geo^2, (K,): TrajectoryCost.distances, obstacle_part
+    and GeodesicGoal.horizontal_cost_ne in one pass. Arguments as ``fd_ne_costs``."""
+    K, T = north.shape
+    ny = f_shape[1]
+    f_ti, f_tj = f_shape[0] - 1.0, f_shape[1] - 1.0
+    f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
+    f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
+    w_d, min_d, col_d, col_c = cost_terms[0], cost_terms[1], cost_terms[2], cost_terms[3]
+    geo = gcoef.shape[0] > 0
+    gn_ = int(g_grid[0]) if geo else 2
+    g_top = gn_ - 1.0
+    g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
+    d = np.empty((K, T))
+    part = np.zeros(K)
+    for k in range(K):
+        acc = 0.0
+        for t in range(T):
+            n0, e0 = north[k, t], east[k, t]
+            dk = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res, n0,
+                           e0)[0]
+            d[k, t] = dk
+            acc += _obstacle_term(dk, w_d, min_d, col_d, col_c)
+            if geo:
+                g = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe, g_inv,
+                              g_res, n0, e0)[0]
+                acc += q_h * g * g
+        part[k] = acc
+    return d, part
+
+
+@njit(cache=True, nogil=True)
 def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_grid, q_h):
     """Change of the distance terms (and, with a geodesic grid, of Q_h sum_t geo^2) when
     every state of sample k moves by hG[m] north (axis 0) or east (axis 1): (K, M, 2).
@@ -86,7 +122,9 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_gr
     g_top = gn_ - 1.0
     g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
     out = np.zeros((K, M, 2))
+    acc = np.zeros((M, 2))
     for k in range(K):
+        acc[:] = 0.0
         for t in range(T):
             n0, e0 = north[k, t], east[k, t]
             d, fn, fe, sn, se, inside = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on,
@@ -101,25 +139,36 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_gr
                 base += q_h * g * g
             for m in range(M):
                 move = hG[m, t]
-                for axis in range(2):
-                    f_cell = (fn if axis == 0 else fe) + move * f_inv
-                    if inside and 0.0 < f_cell < 1.0:
-                        d1 = d + move * (sn if axis == 0 else se)
+                # north
+                if inside and 0.0 < fn + move * f_inv < 1.0:
+                    d1 = d + move * sn
+                else:
+                    d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res,
+                                   n0 + move, e0)[0]
+                s_n = _obstacle_term(d1, w_d, min_d, col_d, col_c)
+                # east
+                if inside and 0.0 < fe + move * f_inv < 1.0:
+                    d1 = d + move * se
+                else:
+                    d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res,
+                                   n0, e0 + move)[0]
+                s_e = _obstacle_term(d1, w_d, min_d, col_d, col_c)
+                if geo:
+                    if g_inside and 0.0 < gfn + move * g_inv < 1.0:
+                        g1 = g + move * gsn
                     else:
-                        d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
-                                       f_res, n0 + (move if axis == 0 else 0.0),
-                                       e0 + (move if axis == 1 else 0.0))[0]
-                    s = _obstacle_term(d1, w_d, min_d, col_d, col_c)
-                    if geo:
-                        g_cell = (gfn if axis == 0 else gfe) + move * g_inv
-                        if g_inside and 0.0 < g_cell < 1.0:
-                            g1 = g + move * (gsn if axis == 0 else gse)
-                        else:
-                            g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on,
-                                           g_oe, g_inv, g_res, n0 + (move if axis == 0 else 0.0),
-                                           e0 + (move if axis == 1 else 0.0))[0]
-                        s += q_h * g1 * g1
-                    out[k, m, axis] += s - base
+                        g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe,
+                                       g_inv, g_res, n0 + move, e0)[0]
+                    s_n += q_h * g1 * g1
+                    if g_inside and 0.0 < gfe + move * g_inv < 1.0:
+                        g1 = g + move * gse
+                    else:
+                        g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe,
+                                       g_inv, g_res, n0, e0 + move)[0]
+                    s_e += q_h * g1 * g1
+                acc[m, 0] += s_n - base
+                acc[m, 1] += s_e - base
+        out[k] = acc
     return out
 
 
@@ -248,6 +297,9 @@ def warm_up() -> None:
     pts = np.zeros((1, 2))
     fcoef = np.zeros((4, 4), dtype=np.float32)
     fd_ne_costs(pts, pts, np.zeros((1, 2)), fcoef, np.array([2, 2], dtype=np.int64),
+                np.array([0.0, 0.0, 1.0, 1.0]), np.ones(4), np.zeros((4, 4)),
+                np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
+    field_costs(pts, pts, fcoef, np.array([2, 2], dtype=np.int64),
                 np.array([0.0, 0.0, 1.0, 1.0]), np.ones(4), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
     fd_speed_costs(np.zeros((1, 2, 3)), np.zeros((1, 2)), 1.0, 1.0)

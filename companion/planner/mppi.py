@@ -147,8 +147,7 @@ class MppiPlanner:
             noise = theta - self._mean
         ctrl = self._lift(theta)
         pos = self._positions(ctx.origin, theta)
-        d = self._cost.distances(pos, ctx.obstacles)
-        cost = self._cost.from_parts(pos, ctrl, d, ctx.goal_ned_m, ctx.geodesic)
+        d, cost = self._cost.score(pos, ctrl, ctx.obstacles, ctx.goal_ned_m, ctx.geodesic)
         return Samples(noise=noise, ctrl=ctrl, pos=pos, d=d, cost=cost)
 
     def _geodesic(

@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.planner.kernels import fd_ne_costs, fd_speed_costs
+from companion.planner.kernels import NO_GEODESIC, fd_ne_costs, fd_speed_costs
 from companion.planner.mppi import MppiPlanner, Samples, StepContext
 from companion.planner.obstacles import ScanDistanceField, distance_ne
 from companion.planner.params import PlannerConfig
 from companion.planner.spline import knot_times_s, spline_matrix
 from companion.planner.svgd import grad_log_likelihood, svgd_direction
-
-_NO_GRID = np.zeros((0, 4))  # fd_ne_costs without a geodesic term
 
 
 class ScpPlanner(MppiPlanner):
@@ -116,7 +114,7 @@ class ScpSvgdPlanner(ScpPlanner):
             p = self.cost_params
             terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
                               p.collision_cost])
-            gcoef, ggrid = (_NO_GRID, np.zeros(5)) if geo is None else geo.kernel_grid()
+            gcoef, ggrid = (NO_GEODESIC, np.zeros(5)) if geo is None else geo.kernel_grid()
             return fd_ne_costs(np.ascontiguousarray(pos[:, 1:, 0]),
                                np.ascontiguousarray(pos[:, 1:, 1]),
                                np.ascontiguousarray(hG), *ctx.obstacles.kernel_grid(), terms,

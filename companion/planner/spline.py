@@ -7,6 +7,8 @@ Knots are spread evenly over [0, (T-1) dt], the times at which the T controls st
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.interpolate import CubicSpline
 
@@ -22,6 +24,12 @@ def spline_matrix(knots_s: np.ndarray, times_s: np.ndarray, bc_type: str) -> np.
     Times outside the knot span are clamped to it (the spline holds its end value instead of
     extrapolating a cubic).
     """
-    M = len(knots_s)
     clamped = np.clip(times_s, knots_s[0], knots_s[-1])
-    return CubicSpline(knots_s, np.eye(M), bc_type=bc_type, axis=0)(clamped)
+    return _identity_spline(tuple(float(k) for k in knots_s), bc_type)(clamped)
+
+
+@lru_cache(maxsize=16)
+def _identity_spline(knots_s: tuple[float, ...], bc_type: str) -> CubicSpline:
+    """The spline through the unit vectors, built once per knot set: the warm start's shift
+    evaluates it every planner step, and building it costs ~20x evaluating it."""
+    return CubicSpline(np.array(knots_s), np.eye(len(knots_s)), bc_type=bc_type, axis=0)

@@ -81,6 +81,24 @@ def test_fused_numeric_gradient_matches_numpy(rng, geodesic):
     np.testing.assert_allclose(fused, generic, rtol=1e-9, atol=1e-7)
 
 
+@pytest.mark.parametrize("geodesic", [True, False])
+def test_fused_batch_score_matches_numpy(rng, geodesic):
+    field = _forest_field(rng)
+    planner = make_planner(PlannerConfig(), np.random.default_rng(0))
+    cost = planner._cost
+    geo = (GeodesicGoal.build(field, GOAL_NED_M, np.zeros(2), cost.q, 0.5, 15.0, 0.25, 4.0, 0.5)
+           if geodesic else None)
+    pos = np.zeros((50, 151, 3))
+    pos[:, 1:, :2] = rng.uniform([-20.0, -20.0], [20.0, 20.0], size=(50, 150, 2))
+    pos[:, 1:, 2] = rng.uniform(-3.0, -1.0, size=(50, 150))
+    ctrl = rng.normal(0.0, 1.2, size=(50, 150, 3))
+    d, score = cost.score(pos, ctrl, field, GOAL_NED_M, geo)
+    d_np, score_np = cost.score(pos, ctrl, Generic(field), GOAL_NED_M, geo)
+    assert (d_np <= planner.cost_params.collision_distance_m).any()  # collisions counted too
+    np.testing.assert_allclose(d, d_np, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(score, score_np, rtol=1e-10)
+
+
 def test_fd_speed_costs_match_numpy(rng):
     ctrl = rng.normal(0.0, 1.2, size=(50, 150, 3))  # about half the controls over 1.5 m/s
     hB = 0.01 * rng.uniform(-1.0, 1.0, size=(4, 150))
