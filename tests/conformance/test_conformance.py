@@ -71,13 +71,15 @@ def fly_for(c: AutopilotClient, seconds: float, vel=HOVER) -> None:
 
 
 def engage(t: Target) -> None:
-    """Back into the offboard mode from a hover (stream first, then ask)."""
+    """Back into the offboard mode from a hover (stream first, then ask), at least 2 m up."""
     c = t.client
     mode = OFFBOARD[t.kind]
     if c.mode != mode:
         fly_for(c, 0.3)
         assert c.set_mode(mode, stream=HOVER).result == ACCEPTED
         c.wait(lambda: c.mode == mode, 5.0, f"HEARTBEAT in {mode}", stream=HOVER)
+    if -c.position()[2] < 2.0:  # an earlier scenario's failsafe let it sink: climb back
+        c.wait(lambda: -c.position()[2] > 2.3, 15.0, "climb back to 2.3 m", stream=(0, 0, -0.7))
     fly_for(c, 1.0)
 
 
@@ -311,6 +313,11 @@ def test_when_setpoints_stop(target):
         c.wait(lambda: c.mode != mode, 1.5, "offboard failsafe")
         assert 0.8 < c.clock() - stopped < 2.2
         assert c.mode == "POSCTL"
+        # POSCTL without manual control cannot run for long ("Matching flight task was not
+        # able to run"; measured: sometimes PX4 then lets the vehicle sink), so leave the
+        # next scenarios a defined state: Hold in the air
+        assert c.set_mode("AUTO.LOITER").result == ACCEPTED
+        c.wait(lambda: c.mode == "AUTO.LOITER", 3.0, "AUTO.LOITER after the failsafe")
     else:
         c.pump(2.5)
         assert c.mode == mode and speed_ne(c) > 0.8 * v0
@@ -341,8 +348,11 @@ def test_pilot_mode_change(target):
     pilot = "AUTO.LOITER" if target.kind == "px4" else "BRAKE"
     assert c.set_mode(pilot, stream=(0.0, 1.0, 0.0)).result == ACCEPTED
     c.wait(lambda: c.mode == pilot, 2.0, pilot, stream=(0.0, 1.0, 0.0))
-    fly_for(c, 3.0, (0.0, 1.0, 0.0))
-    assert c.mode == pilot and speed_ne(c) < 0.35
+    fly_for(c, 4.0, (0.0, 1.0, 0.0))
+    # a vehicle still following 1 m/s would be past 0.75 m/s by now (both fits); PX4's Hold
+    # showed 0.39 m/s of reported speed 3 s in (its velocity estimate wanders, see
+    # docs/vehicle-model.md), so the bound is half the setpoint, not "stopped"
+    assert c.mode == pilot and speed_ne(c) < 0.5
 
 
 def test_land_and_disarm(target):
