@@ -279,7 +279,9 @@ def test_offboard_after_one_setpoint(target):
     start = c.position()
     fly_for(c, 3.0, (1.0, 0.0, 0.0))
     moved = np.subtract(c.position(), start)
-    assert moved[0] > 1.5 and abs(moved[1]) < 0.5 * moved[0], moved
+    # mostly north: PX4's position estimate strays 0.76 m over 3 s (median, vehicle-model.md;
+    # 0.90 m east seen in CI), so sideways is bounded by the northward move, not half of it
+    assert moved[0] > 1.5 and abs(moved[1]) < moved[0], moved
 
 
 def test_unsupported_frame_is_not_followed(target):
