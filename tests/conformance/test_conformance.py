@@ -351,10 +351,10 @@ def test_pilot_mode_change(target):
     assert c.set_mode(pilot, stream=(0.0, 1.0, 0.0)).result == ACCEPTED
     c.wait(lambda: c.mode == pilot, 2.0, pilot, stream=(0.0, 1.0, 0.0))
     fly_for(c, 4.0, (0.0, 1.0, 0.0))
-    # a vehicle still following 1 m/s would be past 0.75 m/s by now (both fits); PX4's Hold
-    # showed 0.39 m/s of reported speed 3 s in (its velocity estimate wanders, see
-    # docs/vehicle-model.md), so the bound is half the setpoint, not "stopped"
-    assert c.mode == pilot and speed_ne(c) < 0.5
+    # a vehicle still following 1 m/s for these ~6.5 s would be at 0.85 m/s or more (both
+    # fits); PX4's Hold reported 0.39 and 0.51 m/s 3-4 s in (its velocity estimate wanders,
+    # docs/vehicle-model.md), so the bound sits between, not at "stopped"
+    assert c.mode == pilot and speed_ne(c) < 0.75
 
 
 def test_land_and_disarm(target):
