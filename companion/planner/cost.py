@@ -134,13 +134,9 @@ class TrajectoryCost:
             d = self.distances(pos, obstacles)
             return d, self.from_parts(pos, ctrl, d, goal_ned_m, geodesic)
         p = self.params
-        terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
-                          p.collision_cost])
-        gcoef, ggrid = (NO_GEODESIC, np.zeros(5)) if geodesic is None else geodesic.kernel_grid()
         d, part = field_costs(np.ascontiguousarray(pos[:, 1:, 0]),
-                              np.ascontiguousarray(pos[:, 1:, 1]), *obstacles.kernel_grid(),
-                              terms, gcoef, ggrid,
-                              0.0 if geodesic is None else geodesic.weight_h)
+                              np.ascontiguousarray(pos[:, 1:, 1]),
+                              *self.kernel_args(obstacles, geodesic))
         if geodesic is None:
             goal = goal_cost(pos, goal_ned_m, self.q)
         else:
@@ -148,6 +144,16 @@ class TrajectoryCost:
             goal = geodesic.weight_down * np.einsum("kt,kt->k", dz, dz)
         return d, (goal + control_cost(ctrl, self.r)
                    + speed_cost(ctrl, p.speed_max_m_s, p.speed_weight_s_m) + part)
+
+    def kernel_args(self, field: ScanDistanceField, geodesic: GeodesicGoal | None) -> tuple:
+        """The field, cost-term and geodesic arguments every distance kernel takes
+        (``kernels.field_costs``, ``kernels.fd_ne_costs``), in their order."""
+        p = self.params
+        terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
+                          p.collision_cost])
+        if geodesic is None:
+            return (*field.kernel_grid(), terms, NO_GEODESIC, np.zeros(5), 0.0)
+        return (*field.kernel_grid(), terms, *geodesic.kernel_grid(), geodesic.weight_h)
 
     def obstacle_part(self, d: np.ndarray) -> np.ndarray:
         """The distance-dependent terms: w_d / d and collisions, (...)."""

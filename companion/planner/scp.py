@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.planner.kernels import NO_GEODESIC, fd_ne_costs, fd_speed_costs
+from companion.planner.kernels import fd_ne_costs, fd_speed_costs
 from companion.planner.mppi import MppiPlanner, Samples, StepContext
 from companion.planner.obstacles import ScanDistanceField, distance_ne
 from companion.planner.params import PlannerConfig
@@ -111,14 +111,9 @@ class ScpSvgdPlanner(ScpPlanner):
         field one compiled pass (``kernels.fd_ne_costs``); on any other obstacle model numpy."""
         cost, geo = self._cost, ctx.geodesic
         if isinstance(ctx.obstacles, ScanDistanceField):
-            p = self.cost_params
-            terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
-                              p.collision_cost])
-            gcoef, ggrid = (NO_GEODESIC, np.zeros(5)) if geo is None else geo.kernel_grid()
             return fd_ne_costs(np.ascontiguousarray(pos[:, 1:, 0]),
-                               np.ascontiguousarray(pos[:, 1:, 1]),
-                               np.ascontiguousarray(hG), *ctx.obstacles.kernel_grid(), terms,
-                               gcoef, ggrid, geo.weight_h if geo is not None else 0.0)
+                               np.ascontiguousarray(pos[:, 1:, 1]), np.ascontiguousarray(hG),
+                               *cost.kernel_args(ctx.obstacles, geo))
         north, east = pos[:, None, 1:, 0], pos[:, None, 1:, 1]  # (K, 1, T)
         base = cost.obstacle_part(d)[:, None]  # (K, 1)
         out = np.empty((len(pos), len(hG), 2))
