@@ -22,10 +22,14 @@ horizontal straight-line distance.
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from companion.errors import PlannerError
-from companion.planner.kernels import grid_dijkstra
+from companion.planner.grids import (
+    bilinear_coefficients,
+    clearance_factor,
+    fill_unreached,
+    grid_dijkstra,
+)
 from companion.planner.obstacles import ObstacleDistance, distance_ne
 
 
@@ -40,7 +44,7 @@ class GeodesicGoal:
         goal_ned_m: np.ndarray,
         weight_ned: np.ndarray,
     ) -> None:
-        values = np.asarray(values_m, dtype=float)  # (n, n) geodesic distance at the nodes
+        values = np.ascontiguousarray(values_m, dtype=float)  # (n, n) geodesic distance, m
         if values.ndim != 2 or min(values.shape) < 2 or not np.all(np.isfinite(values)):
             raise PlannerError(f"values_m must be a finite 2D grid of >= 2 x 2, got {values.shape}")
         self.values_m = values
@@ -55,13 +59,7 @@ class GeodesicGoal:
         self.weight_h = float(w[0])  # Q_h
         self.weight_down = float(w[2])  # Q_down
         n = values.shape[0]
-        padded = np.pad(values, ((0, 1), (0, 1)), mode="edge")  # (n+1, n+1)
-        coef = np.empty((n, n, 4))  # per cell: v00, dv/dn, dv/de, cross term (grid units)
-        coef[..., 0] = padded[:-1, :-1]
-        coef[..., 1] = padded[1:, :-1] - padded[:-1, :-1]
-        coef[..., 2] = padded[:-1, 1:] - padded[:-1, :-1]
-        coef[..., 3] = padded[1:, 1:] - padded[:-1, 1:] - coef[..., 1]
-        self._coef = coef.reshape(n * n, 4)  # one gather per lookup (np.take), as the field
+        self._coef = bilinear_coefficients(values)  # (n*n, 4): one gather per lookup, as the field
         self._n = n
         self._inv_res = 1.0 / self.resolution_m
 
@@ -90,9 +88,8 @@ class GeodesicGoal:
             distance_ne(obstacles, origin[0] + axis[:, None], origin[1] + axis[None, :]),
             dtype=float,
         )  # (n, n)
-        free = (d > blocked_distance_m).ravel()  # (n*n,)
-        near = np.clip(1.0 - (d - blocked_distance_m) / clearance_width_m, 0.0, 1.0).ravel()
-        factor = 1.0 + clearance_weight * near * near  # (n*n,) per-metre cost near obstacles
+        free, factor = clearance_factor(d, blocked_distance_m, clearance_weight,
+                                        clearance_width_m)  # (n*n,) each
         goal_grid = (goal[:2] - origin) / resolution_m  # goal in grid units
         if np.all((goal_grid >= 0) & (goal_grid <= n - 1)):
             lo = np.minimum(np.floor(goal_grid).astype(int), n - 2)
@@ -106,17 +103,12 @@ class GeodesicGoal:
             seeds = np.flatnonzero(border.ravel() & free)
             cells = np.stack(np.divmod(seeds, n), axis=1)
         seed_cells = np.hypot(*(cells - goal_grid).T)  # (S,) straight line to the goal
-        values = grid_dijkstra(free, n, seeds, seed_cells, factor).reshape(n, n) * resolution_m
-        # (n, n), inf: not reached
-        reached = np.isfinite(values)
-        if not reached.any():
-            values = np.hypot(
-                *np.meshgrid(axis + origin[0] - goal[0], axis + origin[1] - goal[1], indexing="ij")
-            )
-        elif not reached.all():
-            dist_cells, (ri, rj) = ndimage.distance_transform_edt(~reached, return_indices=True)
-            values = values[ri, rj] + dist_cells * resolution_m
-        return cls(values, origin, resolution_m, goal, weight_ned)
+        cells_to_go = fill_unreached(grid_dijkstra(free, n, seeds, seed_cells, factor)
+                                     .reshape(n, n))  # (n, n)
+        if not np.isfinite(cells_to_go[0, 0]):  # nothing reached: the straight line
+            cells_to_go = np.hypot(*np.meshgrid(np.arange(n) - goal_grid[0],
+                                                np.arange(n) - goal_grid[1], indexing="ij"))
+        return cls(cells_to_go * resolution_m, origin, resolution_m, goal, weight_ned)
 
     def kernel_grid(self) -> tuple[np.ndarray, np.ndarray]:
         """The grid as the compiled kernels read it: coefficients (n*n, 4) and (n, origin

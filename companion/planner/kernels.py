@@ -7,9 +7,9 @@ that stays in the planner as the general path and the tests' oracle:
 - ``fd_ne_costs``: the distance-dependent part of SCP's forward-difference gradient
   (``ScpSvgdPlanner._numeric_gradient``): every state moved north or east by h G[m], looked up
   in the scan field and the geodesic grid, and summed per sample, without (K, M, T)
-  temporaries;
-- ``grid_dijkstra``: the geodesic goal's cost-to-go over its 8-connected grid
-  (``goal.dijkstra_csgraph`` builds the same graph for scipy).
+  temporaries.
+
+The transforms that build the grids once per plan are in ``grids``.
 
 Lookups are the bilinear cell formulas of ``ScanDistanceField`` and ``GeodesicGoal``: the
 same coefficients, the same clamp to the grid plus the distance from it, float64 arithmetic.
@@ -25,7 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
-_SQRT2 = math.sqrt(2.0)
+from companion.planner import grids
+
 NO_GEODESIC = np.zeros((0, 4))  # the geodesic coefficients to pass for "no geodesic term"
 
 
@@ -202,98 +203,10 @@ def fd_speed_costs(ctrl, hB, speed_max, w_v):
     return out
 
 
-@njit(cache=True, inline="always")
-def _heap_push(keys, nodes, size, key, node):
-    """Push (key, node) onto the binary min-heap in keys[:size], nodes[:size]; new size."""
-    i = size
-    while i > 0:
-        parent = (i - 1) >> 1
-        if keys[parent] <= key:
-            break
-        keys[i] = keys[parent]
-        nodes[i] = nodes[parent]
-        i = parent
-    keys[i] = key
-    nodes[i] = node
-    return size + 1
-
-
-@njit(cache=True, inline="always")
-def _heap_pop(keys, nodes, size):
-    """Remove the smallest entry of the heap (the caller read it at index 0); new size."""
-    size -= 1
-    key, node = keys[size], nodes[size]
-    i = 0
-    while True:
-        child = 2 * i + 1
-        if child >= size:
-            break
-        if child + 1 < size and keys[child + 1] < keys[child]:
-            child += 1
-        if key <= keys[child]:
-            break
-        keys[i] = keys[child]
-        nodes[i] = nodes[child]
-        i = child
-    keys[i] = key
-    nodes[i] = node
-    return size
-
-
-@njit(cache=True, nogil=True)
-def grid_dijkstra(free, n, seeds, seed_cells, factor):
-    """Path length in cells (n*n,) from a virtual source joined to ``seeds`` (with costs
-    ``seed_cells``) through the free nodes of an n x n grid, 8-connected; a diagonal step is
-    open only when both nodes it passes between are free; a step costs its length times the
-    mean ``factor`` of its two nodes. Unreached and blocked nodes: inf."""
-    cells = n * n
-    dist = np.full(cells, np.inf)
-    done = np.zeros(cells, dtype=np.bool_)
-    capacity = 8 * cells + seeds.shape[0]  # every node is pushed at most once per neighbour
-    keys = np.empty(capacity)
-    nodes = np.empty(capacity, dtype=np.int64)
-    size = 0
-    for s in range(seeds.shape[0]):
-        node = seeds[s]
-        if seed_cells[s] < dist[node]:
-            dist[node] = seed_cells[s]
-            size = _heap_push(keys, nodes, size, seed_cells[s], node)
-    while size > 0:
-        d, node = keys[0], nodes[0]
-        size = _heap_pop(keys, nodes, size)
-        if done[node]:
-            continue
-        done[node] = True
-        i, j = node // n, node % n
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                if di == 0 and dj == 0:
-                    continue
-                a, b = i + di, j + dj
-                if a < 0 or a >= n or b < 0 or b >= n:
-                    continue
-                nb = a * n + b
-                if done[nb] or not free[nb]:
-                    continue
-                if di != 0 and dj != 0:
-                    if not (free[a * n + j] and free[i * n + b]):
-                        continue
-                    step = _SQRT2
-                else:
-                    step = 1.0
-                nd = d + step * 0.5 * (factor[node] + factor[nb])
-                if nd < dist[nb]:
-                    dist[nb] = nd
-                    size = _heap_push(keys, nodes, size, nd, nb)
-    for node in range(cells):
-        if not free[node]:
-            dist[node] = np.inf
-    return dist
-
-
 def warm_up() -> None:
-    """Compile (or load from the cache) every kernel with the argument types the planner
-    passes, so that the first plan does not pay for it."""
+    """Compile (or load from the cache) every kernel and grid transform with the argument
+    types the planner passes, so that the first plan does not pay for it."""
+    grids.warm_up()
     pts = np.zeros((1, 2))
     fcoef = np.zeros((4, 4), dtype=np.float32)
     fd_ne_costs(pts, pts, np.zeros((1, 2)), fcoef, np.array([2, 2], dtype=np.int64),
@@ -303,5 +216,3 @@ def warm_up() -> None:
                 np.array([0.0, 0.0, 1.0, 1.0]), np.ones(4), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
     fd_speed_costs(np.zeros((1, 2, 3)), np.zeros((1, 2)), 1.0, 1.0)
-    grid_dijkstra(np.ones(4, dtype=np.bool_), 2, np.zeros(1, dtype=np.int64), np.zeros(1),
-                  np.ones(4))

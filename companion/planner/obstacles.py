@@ -10,9 +10,9 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from scipy import ndimage
 
 from companion.errors import PlannerError
+from companion.planner.grids import bilinear_coefficients, point_distance_grid
 
 FAR_DISTANCE_M = 1000.0  # distance reported when nothing was sensed
 
@@ -97,7 +97,7 @@ class ScanDistanceField:
     """Distance to sensed 2D points on a square grid, bilinearly interpolated.
 
     Node (i, j) sits at ``origin + (i, j) * resolution``; its value is the exact distance to
-    the sensed point nearest (by the Euclidean distance transform over point cells). Each
+    the sensed point in the occupied cell nearest the node (``grids.point_distance_grid``). Each
     cell stores its bilinear coefficients (float32, (cells, 4); the grid is edge-padded by one
     node so the last row and column have cells too) so a lookup is one flat-index gather
     (``np.take``, far faster than fancy indexing) and a few multiply-adds; the gradient is
@@ -108,26 +108,14 @@ class ScanDistanceField:
     """
 
     def __init__(self, values_m: np.ndarray, origin_ne_m: np.ndarray, resolution_m: float) -> None:
-        values = np.asarray(values_m, dtype=np.float32)  # (nx, ny)
+        values = np.ascontiguousarray(values_m, dtype=np.float32)  # (nx, ny)
         if values.ndim != 2 or min(values.shape) < 2:
             raise PlannerError(f"values_m must be a 2D grid of at least 2 x 2, got {values.shape}")
         self.values_m = values
         self.origin_ne_m = np.asarray(origin_ne_m, dtype=float).reshape(2)
         self.resolution_m = float(resolution_m)
-        nx, ny = values.shape
-        self._shape = (nx, ny)
-        padded = np.pad(values, ((0, 1), (0, 1)), mode="edge")  # (nx+1, ny+1)
-        d00 = padded[:-1, :-1]
-        d10 = padded[1:, :-1]
-        d01 = padded[:-1, 1:]
-        d11 = padded[1:, 1:]
-        coef = np.empty((nx, ny, 4), dtype=np.float32)
-        coef[..., 0] = d00
-        np.subtract(d10, d00, out=coef[..., 1])
-        np.subtract(d01, d00, out=coef[..., 2])
-        np.subtract(d11, d01, out=coef[..., 3])  # (d11 - d01) - (d10 - d00)
-        coef[..., 3] -= coef[..., 1]
-        self._coef = coef.reshape(nx * ny, 4)
+        self._shape = values.shape  # (nx, ny)
+        self._coef = bilinear_coefficients(values)  # (nx*ny, 4) float32
         self._inv_res = 1.0 / self.resolution_m
 
     @classmethod
@@ -142,15 +130,14 @@ class ScanDistanceField:
 
         The default 15 m covers the 12 m sensor range plus a margin; farther queries get the
         border value plus their distance to the border. points_ne_m: (P, 2) north/east of
-        sensed hits (P may be 0); points outside the grid are dropped (they are farther than
-        half_width_m from the centre).
+        sensed hits (P may be 0); points outside the grid (farther than half_width_m from the
+        centre) and non-finite ones are dropped.
         """
         pts = np.asarray(points_ne_m, dtype=float)
         if pts.size == 0:
             pts = np.zeros((0, 2))
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise PlannerError(f"points_ne_m must have shape (P, 2), got {pts.shape}")
-        pts = pts[np.all(np.isfinite(pts), axis=1)]
         center = np.asarray(center_ne_m, dtype=float)
         if center.shape != (2,) or not np.all(np.isfinite(center)):
             raise PlannerError(f"center_ne_m must be 2 finite numbers, got {center_ne_m!r}")
@@ -160,32 +147,10 @@ class ScanDistanceField:
             raise PlannerError(f"resolution_m must be in (0, half_width_m), got {resolution_m!r}")
         n = int(np.ceil(2 * half_width_m / resolution_m)) + 1
         origin = center - half_width_m
-        grid_pts = (pts - origin) / resolution_m  # (P, 2) in grid units
-        cell = np.rint(grid_pts).astype(np.int64)
-        inside = np.all((cell >= 0) & (cell < n), axis=1)
-        grid_pts, cell = grid_pts[inside], cell[inside]
-        if len(grid_pts) == 0:
+        values = point_distance_grid((pts - origin) / resolution_m, n)  # (n, n) grid units
+        if len(pts) == 0 or not np.isfinite(values[0, 0]):  # no point inside the grid
             return cls(np.full((n, n), FAR_DISTANCE_M), origin, resolution_m)
-        # per cell: the grid coordinates of a sensed point in it (the last one written wins)
-        flat_cell = cell[:, 0] * n + cell[:, 1]
-        point_n = np.zeros(n * n, dtype=np.float32)
-        point_e = np.zeros(n * n, dtype=np.float32)
-        point_n[flat_cell] = grid_pts[:, 0]
-        point_e[flat_cell] = grid_pts[:, 1]
-        empty = np.ones(n * n, dtype=bool)
-        empty[flat_cell] = False
-        # indices only: the transform's own distances (to cell centres) are not used
-        ii, jj = ndimage.distance_transform_edt(
-            empty.reshape(n, n), return_distances=False, return_indices=True
-        )
-        nearest = ii * n + jj  # (n, n) flat cell of the sensed point nearest each node
-        dn = np.arange(n, dtype=np.float32)[:, None] - np.take(point_n, nearest)
-        de = np.arange(n, dtype=np.float32)[None, :] - np.take(point_e, nearest)
-        dn *= dn
-        de *= de
-        dn += de
-        values = np.sqrt(dn, out=dn)
-        values *= resolution_m  # at most the grid diagonal, far below FAR_DISTANCE_M
+        values *= np.float32(resolution_m)  # at most the grid diagonal, far below FAR_DISTANCE_M
         return cls(values, origin, resolution_m)
 
     def kernel_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,5 +1,5 @@
-"""Plain numpy / scipy forms of what the compiled kernels (companion/planner/kernels.py)
-compute, kept as the oracle the kernels are tested against."""
+"""Plain numpy / scipy forms of what the compiled kernels and grid transforms
+(companion/planner/kernels.py, grids.py) compute, kept as the oracle they are tested against."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def grid_edges(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, 
 
 def dijkstra_csgraph(free: np.ndarray, n: int, seeds: np.ndarray, seed_cells: np.ndarray,
                      factor: np.ndarray) -> np.ndarray:
-    """kernels.grid_dijkstra with scipy's Dijkstra on the explicit graph, (n*n,)."""
+    """grids.grid_dijkstra with scipy's Dijkstra on the explicit graph, (n*n,)."""
     indptr, dst, length, src, corners = grid_edges(n)
     open_edge = free[src] & free[dst] & free[corners[:, 0]] & free[corners[:, 1]]
     data = np.where(open_edge, length * 0.5 * (factor[src] + factor[dst]), np.inf)

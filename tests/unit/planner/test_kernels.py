@@ -5,7 +5,7 @@ import pytest
 
 from companion.planner import PlannerConfig, PlannerState, ScanDistanceField, make_planner
 from companion.planner.goal import GeodesicGoal
-from companion.planner.kernels import fd_speed_costs, grid_dijkstra
+from companion.planner.kernels import fd_speed_costs
 from companion.planner.mppi import StepContext
 from tests.unit.planner import oracles
 
@@ -32,28 +32,6 @@ def _forest_field(rng: np.random.Generator) -> ScanDistanceField:
     angles = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
     ring = 0.4 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
     return ScanDistanceField.from_points((centres[:, None, :] + ring).reshape(-1, 2), np.zeros(2))
-
-
-@pytest.mark.parametrize("seed", range(4))
-@pytest.mark.parametrize("goal_inside", [True, False])
-def test_grid_dijkstra_matches_scipy(seed, goal_inside):
-    rng = np.random.default_rng(seed)
-    n = 40
-    free = rng.uniform(size=n * n) > 0.3
-    factor = 1.0 + 4.0 * rng.uniform(size=n * n) ** 2
-    if goal_inside:
-        seeds = np.array([n * 20 + 20, n * 20 + 21, n * 21 + 20, n * 21 + 21])
-        free[seeds] = True
-    else:
-        border = np.zeros((n, n), dtype=bool)
-        border[[0, -1], :] = border[:, [0, -1]] = True
-        seeds = np.flatnonzero(border.ravel() & free)
-    seed_cells = rng.uniform(0.0, 3.0, size=len(seeds))
-    got = grid_dijkstra(free, n, seeds, seed_cells, factor)
-    want = oracles.dijkstra_csgraph(free, n, seeds, seed_cells, factor)
-    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
-    assert np.isinf(want).sum() > 0 and np.isfinite(want).sum() > n * n // 3
-    np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], rtol=1e-12)
 
 
 @pytest.mark.parametrize("geodesic", [True, False])
