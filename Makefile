@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
-	@$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots]'
+	@$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,peer]'
 	@touch $@
 
 demo: $(STAMP)

@@ -1,10 +1,13 @@
 """`scp-bench`: benchmarks and experiments.
 
     scp-bench speed [--json FILE] [--repeats N]   median planner step time, single thread
+    scp-bench peer [--json FILE] [--repeats N] [--samples K] [--horizon T]
+                                                  our MPPI against pytorch-mppi (the peer extra)
     scp-bench table ...                           experiment table (companion.bench.table)
 
 Numerical thread pools are limited to one thread here, before numpy is first imported, so the
-speed numbers are single-thread numbers (threadpoolctl is not a dependency).
+speed numbers are single-thread numbers (threadpoolctl is not a dependency); ``peer`` also
+limits torch to one thread.
 """
 
 from __future__ import annotations
@@ -30,13 +33,16 @@ def _table_module():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from companion.bench import speed
+    from companion.bench import peer, speed
 
     parser = argparse.ArgumentParser(prog="scp-bench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     speed_parser = sub.add_parser("speed", help="median ms per planner step, single thread")
     speed.add_arguments(speed_parser)
     speed_parser.set_defaults(run=speed.main)
+    peer_parser = sub.add_parser("peer", help="our MPPI against pytorch-mppi, same problem")
+    peer.add_arguments(peer_parser)
+    peer_parser.set_defaults(run=peer.main)
     table_parser = sub.add_parser("table", help="experiment table (companion.bench.table)")
     table = _table_module()
     if table is not None:
