@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.planner.goal import GeodesicGoal
-from companion.planner.kernels import NO_GEODESIC, field_costs
-from companion.planner.obstacles import ObstacleDistance, ScanDistanceField
+from companion.planner.kernels import NO_CYLINDERS, NO_FIELD, NO_GEODESIC, batch_costs
+from companion.planner.obstacles import CylinderDistance, ObstacleDistance, ScanDistanceField
 from companion.planner.params import CostParams
 
 
@@ -128,32 +128,35 @@ class TrajectoryCost:
         geodesic: GeodesicGoal | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(d (K, T), S (K,)) for rollouts pos (K, T+1, 3), ctrl (K, T, 3): ``distances``
-        then ``from_parts``; on the scan field the lookups and the distance-dependent sums
-        run in one compiled pass (``kernels.field_costs``)."""
-        if not isinstance(obstacles, ScanDistanceField):
+        then ``from_parts``; on the scan field and on exact cylinders in one compiled pass
+        (``kernels.batch_costs``)."""
+        if isinstance(obstacles, ScanDistanceField):
+            fcoef, f_shape, f_grid = obstacles.kernel_grid()
+            cylinders = NO_CYLINDERS
+        elif isinstance(obstacles, CylinderDistance):
+            fcoef, f_shape, f_grid = NO_FIELD, np.array([2, 2], dtype=np.int64), np.zeros(4)
+            cylinders = obstacles.cylinders
+        else:
             d = self.distances(pos, obstacles)
             return d, self.from_parts(pos, ctrl, d, goal_ned_m, geodesic)
         p = self.params
-        d, part = field_costs(np.ascontiguousarray(pos[:, 1:, 0]),
-                              np.ascontiguousarray(pos[:, 1:, 1]),
-                              *self.kernel_args(obstacles, geodesic))
-        if geodesic is None:
-            goal = goal_cost(pos, goal_ned_m, self.q)
-        else:
-            dz = pos[:, 1:, 2] - geodesic.goal_ned_m[2]
-            goal = geodesic.weight_down * np.einsum("kt,kt->k", dz, dz)
-        return d, (goal + control_cost(ctrl, self.r)
-                   + speed_cost(ctrl, p.speed_max_m_s, p.speed_weight_s_m) + part)
+        return batch_costs(np.ascontiguousarray(pos), np.ascontiguousarray(ctrl), fcoef,
+                           f_shape, f_grid, cylinders, *self._term_args(geodesic),
+                           np.asarray(goal_ned_m, dtype=float), self.q, self.r,
+                           np.array([p.speed_max_m_s, p.speed_weight_s_m]))
 
     def kernel_args(self, field: ScanDistanceField, geodesic: GeodesicGoal | None) -> tuple:
-        """The field, cost-term and geodesic arguments every distance kernel takes
-        (``kernels.field_costs``, ``kernels.fd_ne_costs``), in their order."""
+        """The field, cost-term and geodesic arguments of ``kernels.fd_ne_costs``, in order."""
+        return (*field.kernel_grid(), *self._term_args(geodesic))
+
+    def _term_args(self, geodesic: GeodesicGoal | None) -> tuple:
+        """(cost_terms, gcoef, g_grid, q_h) as the kernels take them."""
         p = self.params
         terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
                           p.collision_cost])
         if geodesic is None:
-            return (*field.kernel_grid(), terms, NO_GEODESIC, np.zeros(5), 0.0)
-        return (*field.kernel_grid(), terms, *geodesic.kernel_grid(), geodesic.weight_h)
+            return terms, NO_GEODESIC, np.zeros(5), 0.0
+        return terms, *geodesic.kernel_grid(), geodesic.weight_h
 
     def obstacle_part(self, d: np.ndarray) -> np.ndarray:
         """The distance-dependent terms: w_d / d and collisions, (...)."""

@@ -2,8 +2,8 @@
 that stays in the planner as the general path and the tests' oracle:
 
 - ``fd_speed_costs``: the speed term's part of that gradient, every control moved;
-- ``field_costs``: a batch's distances and distance-dependent cost, with the geodesic
-  goal's horizontal part (``TrajectoryCost.score``);
+- ``batch_costs``: a batch's distances (scan field or exact cylinders) and whole cost
+  (``TrajectoryCost.score``);
 - ``fd_ne_costs``: the distance-dependent part of SCP's forward-difference gradient
   (``ScpSvgdPlanner._numeric_gradient``): every state moved north or east by h G[m], looked up
   in the scan field and the geodesic grid, and summed per sample, without (K, M, T)
@@ -26,8 +26,11 @@ import numpy as np
 from numba import njit
 
 from companion.planner import grids
+from companion.planner.obstacles import FAR_DISTANCE_M
 
 NO_GEODESIC = np.zeros((0, 4))  # the geodesic coefficients to pass for "no geodesic term"
+NO_FIELD = np.zeros((0, 4), dtype=np.float32)  # the field coefficients to pass for cylinders
+NO_CYLINDERS = np.zeros((0, 3))
 
 
 @njit(cache=True, inline="always")
@@ -67,12 +70,65 @@ def _obstacle_term(d, w_d, min_d, collision_d, collision_cost):
     return s
 
 
+@njit(cache=True, inline="always")
+def _speed_term(speed, speed_max, w_v):
+    """One step of cost.speed_cost_from_speed: C(u) = 1 + w_v (|u| - u_max) above u_max."""
+    return 1.0 + w_v * (speed - speed_max) if speed > speed_max else 0.0
+
+
+CHUNK_STEPS = 32  # states per bounding box when culling cylinders (fastest of 8-75 measured)
+
+
+@njit(cache=True, inline="always")
+def _cylinder_candidates(north, east, cylinders, cand):
+    """The cylinders that can be nearest to some point of north, east (C,): those whose
+    distance from the points' bounding box is at most the smallest farthest-corner distance
+    (an upper bound of every point's nearest distance). Their indices go to cand[:m]; m."""
+    lo_n, hi_n, lo_e, hi_e = north.min(), north.max(), east.min(), east.max()
+    bound = np.inf
+    for c in range(cylinders.shape[0]):
+        fn = max(abs(cylinders[c, 0] - lo_n), abs(cylinders[c, 0] - hi_n))
+        fe = max(abs(cylinders[c, 1] - lo_e), abs(cylinders[c, 1] - hi_e))
+        bound = min(bound, math.sqrt(fn * fn + fe * fe) - cylinders[c, 2])
+    m = 0
+    for c in range(cylinders.shape[0]):
+        gn = max(lo_n - cylinders[c, 0], 0.0, cylinders[c, 0] - hi_n)
+        ge = max(lo_e - cylinders[c, 1], 0.0, cylinders[c, 1] - hi_e)
+        if math.sqrt(gn * gn + ge * ge) - cylinders[c, 2] <= bound:
+            cand[m] = c
+            m += 1
+    return m
+
+
+@njit(cache=True, inline="always")
+def _nearest_cylinder(north, east, cylinders, cand, m):
+    """Surface distance (m, negative inside) to the nearest of cylinders[cand[:m]] (N, 3)
+    [north, east, radius], as CylinderDistance; FAR_DISTANCE_M when there are none."""
+    if cylinders.shape[0] == 0:
+        return FAR_DISTANCE_M
+    best = np.inf
+    for i in range(m):
+        c = cand[i]
+        dn = north - cylinders[c, 0]
+        de = east - cylinders[c, 1]
+        best = min(best, math.sqrt(dn * dn + de * de) - cylinders[c, 2])
+    return best
+
+
 @njit(cache=True, nogil=True)
-def field_costs(north, east, fcoef, f_shape, f_grid, cost_terms, gcoef, g_grid, q_h):
-    """Distances d (K, T) at the predicted states and, per sample, the distance terms plus
-    (with a geodesic grid) Q_h sum_t geo^2, (K,): TrajectoryCost.distances, obstacle_part
-    and GeodesicGoal.horizontal_cost_ne in one pass. Arguments as ``fd_ne_costs``."""
-    K, T = north.shape
+def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef, g_grid, q_h,
+                goal, q, r, speed_terms):
+    """Distances d (K, T) at the predicted states and the whole cost S (K,) of a batch:
+    TrajectoryCost.distances and from_parts in one pass (``TrajectoryCost.score``).
+
+    pos (K, T+1, 3), ctrl (K, T, 3); the distance comes from the scan field (fcoef (nx*ny, 4)
+    float32, f_shape, f_grid as ``fd_ne_costs``) or, with an empty fcoef, from ``cylinders``
+    (N, 3), exactly, among the few that can be nearest to each CHUNK_STEPS states;
+    cost_terms (w_d, min_d, collision_d, collision_cost); with a geodesic grid (gcoef, g_grid
+    as ``fd_ne_costs``) the goal term is Q_h geo^2 + q[2] dz^2, else sum_j q_j dx_j^2;
+    goal (3,), q (3,), r (3,) the diagonals of Q and R; speed_terms (u_max, w_v)."""
+    K, T = ctrl.shape[0], ctrl.shape[1]
+    field = fcoef.shape[0] > 0
     ny = f_shape[1]
     f_ti, f_tj = f_shape[0] - 1.0, f_shape[1] - 1.0
     f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
@@ -82,22 +138,41 @@ def field_costs(north, east, fcoef, f_shape, f_grid, cost_terms, gcoef, g_grid, 
     gn_ = int(g_grid[0]) if geo else 2
     g_top = gn_ - 1.0
     g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
+    qn, qe = (0.0, 0.0) if geo else (q[0], q[1])
+    qd = q[2]
+    rn, re, rd = 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]
+    u_max, w_v = speed_terms[0], speed_terms[1]
     d = np.empty((K, T))
-    part = np.zeros(K)
+    S = np.empty(K)
+    cand = np.empty(cylinders.shape[0], dtype=np.int64)
+    m = 0
     for k in range(K):
         acc = 0.0
-        for t in range(T):
-            n0, e0 = north[k, t], east[k, t]
-            dk = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res, n0,
-                           e0)[0]
-            d[k, t] = dk
-            acc += _obstacle_term(dk, w_d, min_d, col_d, col_c)
-            if geo:
-                g = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe, g_inv,
-                              g_res, n0, e0)[0]
-                acc += q_h * g * g
-        part[k] = acc
-    return d, part
+        for t0 in range(0, T, CHUNK_STEPS):
+            t1 = min(t0 + CHUNK_STEPS, T)
+            if not field:
+                m = _cylinder_candidates(pos[k, t0 + 1:t1 + 1, 0], pos[k, t0 + 1:t1 + 1, 1],
+                                         cylinders, cand)
+            for t in range(t0, t1):
+                n0, e0, z0 = pos[k, t + 1, 0], pos[k, t + 1, 1], pos[k, t + 1, 2]
+                if field:
+                    dk = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res,
+                                   n0, e0)[0]
+                else:
+                    dk = _nearest_cylinder(n0, e0, cylinders, cand, m)
+                d[k, t] = dk
+                acc += _obstacle_term(dk, w_d, min_d, col_d, col_c)
+                if geo:
+                    g = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe, g_inv,
+                                  g_res, n0, e0)[0]
+                    acc += q_h * g * g
+                dn, de, dz = n0 - goal[0], e0 - goal[1], z0 - goal[2]
+                acc += qn * dn * dn + qe * de * de + qd * dz * dz
+                u0, u1, u2 = ctrl[k, t, 0], ctrl[k, t, 1], ctrl[k, t, 2]
+                acc += rn * u0 * u0 + re * u1 * u1 + rd * u2 * u2
+                acc += _speed_term(math.sqrt(u0 * u0 + u1 * u1 + u2 * u2), u_max, w_v)
+        S[k] = acc
+    return d, S
 
 
 @njit(cache=True, nogil=True)
@@ -173,12 +248,6 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_gr
     return out
 
 
-@njit(cache=True, inline="always")
-def _speed_term(speed, speed_max, w_v):
-    """One step of cost.speed_cost_from_speed: C(u) = 1 + w_v (|u| - u_max) above u_max."""
-    return 1.0 + w_v * (speed - speed_max) if speed > speed_max else 0.0
-
-
 @njit(cache=True, nogil=True)
 def fd_speed_costs(ctrl, hB, speed_max, w_v):
     """Change of the speed term sum_t C(u_t) when control point m moves by h along axis j,
@@ -212,7 +281,8 @@ def warm_up() -> None:
     fd_ne_costs(pts, pts, np.zeros((1, 2)), fcoef, np.array([2, 2], dtype=np.int64),
                 np.array([0.0, 0.0, 1.0, 1.0]), np.ones(4), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
-    field_costs(pts, pts, fcoef, np.array([2, 2], dtype=np.int64),
-                np.array([0.0, 0.0, 1.0, 1.0]), np.ones(4), np.zeros((4, 4)),
-                np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
+    batch_costs(np.zeros((1, 2, 3)), np.zeros((1, 1, 3)), fcoef, np.array([2, 2], dtype=np.int64),
+                np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
+                np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0, np.zeros(3), np.ones(3), np.ones(3),
+                np.ones(2))
     fd_speed_costs(np.zeros((1, 2, 3)), np.zeros((1, 2)), 1.0, 1.0)

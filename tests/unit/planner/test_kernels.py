@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from companion.planner import PlannerConfig, PlannerState, ScanDistanceField, make_planner
+from companion.planner import (
+    CylinderDistance,
+    PlannerConfig,
+    PlannerState,
+    ScanDistanceField,
+    make_planner,
+)
 from companion.planner.goal import GeodesicGoal
 from companion.planner.kernels import fd_speed_costs
 from companion.planner.mppi import StepContext
@@ -73,6 +79,25 @@ def test_fused_batch_score_matches_numpy(rng, geodesic):
     d, score = cost.score(pos, ctrl, field, GOAL_NED_M, geo)
     d_np, score_np = cost.score(pos, ctrl, Generic(field), GOAL_NED_M, geo)
     assert (d_np <= planner.cost_params.collision_distance_m).any()  # collisions counted too
+    np.testing.assert_allclose(d, d_np, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(score, score_np, rtol=1e-10)
+
+
+@pytest.mark.parametrize("count", [0, 40])
+def test_fused_batch_score_on_cylinders_matches_numpy(rng, count):
+    cylinders = np.column_stack([rng.uniform(-15.0, 15.0, size=(count, 2)),
+                                 rng.uniform(0.2, 0.8, size=count)])
+    exact = CylinderDistance(cylinders)
+    cost = make_planner(PlannerConfig(), np.random.default_rng(0))._cost
+    pos = np.zeros((30, 101, 3))
+    pos[:, 1:, :2] = rng.uniform(-16.0, 16.0, size=(30, 100, 2))
+    pos[:, 1:, 2] = rng.uniform(-3.0, -1.0, size=(30, 100))
+    ctrl = rng.normal(0.0, 1.2, size=(30, 100, 3))
+    d, score = cost.score(pos, ctrl, exact, GOAL_NED_M)
+    d_np = cost.distances(pos, exact)
+    score_np = cost.from_parts(pos, ctrl, d_np, GOAL_NED_M)
+    if count:
+        assert (d_np < 0).any()  # inside a trunk: negative distances, collisions counted
     np.testing.assert_allclose(d, d_np, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(score, score_np, rtol=1e-10)
 
