@@ -1,7 +1,8 @@
 """Compiled (numba) kernels for the planner's hot loops, each the fused form of numpy code
 that stays in the planner as the general path and the tests' oracle:
 
-- ``fd_speed_costs``: the speed term's part of that gradient, every control moved;
+- ``fd_state_costs``: the goal's quadratic, control and speed terms' part of that gradient,
+  every state and control moved;
 - ``batch_costs``: a batch's distances (scan field or exact cylinders) and whole cost
   (``TrajectoryCost.score``);
 - ``fd_ne_costs``: the distance-dependent part of SCP's forward-difference gradient
@@ -98,6 +99,13 @@ def _cylinder_candidates(north, east, cylinders, cand):
             cand[m] = c
             m += 1
     return m
+
+
+@njit(cache=True, inline="always")
+def _speed_term_sq(speed2, below2, speed_max, w_v):
+    """_speed_term from |u|^2, skipping the square root where |u|^2 < below2 (the term is 0
+    there: below2 sits safely under u_max^2, so results are those of _speed_term)."""
+    return 0.0 if speed2 < below2 else _speed_term(math.sqrt(speed2), speed_max, w_v)
 
 
 @njit(cache=True, inline="always")
@@ -249,26 +257,39 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_gr
 
 
 @njit(cache=True, nogil=True)
-def fd_speed_costs(ctrl, hB, speed_max, w_v):
-    """Change of the speed term sum_t C(u_t) when control point m moves by h along axis j,
-    i.e. every u_t by hB[m, t] e_j: (K, M, 3). ctrl (K, T, 3) m/s, hB (M, T)."""
+def fd_state_costs(pos, ctrl, hG, hB, goal, goal_q, r, speed_max, w_v):
+    """Change of the goal's quadratic part sum_t sum_j goal_q_j (x_tj - goal_j)^2, the control
+    term and the speed term sum_t C(u_t) when control point m moves by h along axis j, i.e.
+    every x_t by hG[m, t] e_j and every u_t by hB[m, t] e_j: (K, M, 3). pos (K, T+1, 3) m,
+    ctrl (K, T, 3) m/s, hG, hB (M, T); goal_q: the goal weights the lookups do not cover
+    (q, or only its down part with the geodesic goal); r: the control weights."""
     K, T, _ = ctrl.shape
     M = hB.shape[0]
+    below2 = (speed_max * (1.0 - 1e-12)) ** 2  # |u|^2 under this: surely no speed term
     out = np.zeros((K, M, 3))
+    acc = np.zeros((M, 3))
     for k in range(K):
+        acc[:] = 0.0
         for t in range(T):
             u0, u1, u2 = ctrl[k, t, 0], ctrl[k, t, 1], ctrl[k, t, 2]
+            e0, e1, e2 = (pos[k, t + 1, 0] - goal[0], pos[k, t + 1, 1] - goal[1],
+                          pos[k, t + 1, 2] - goal[2])
             sq = u0 * u0 + u1 * u1 + u2 * u2
-            base = _speed_term(math.sqrt(sq), speed_max, w_v)
+            base = _speed_term_sq(sq, below2, speed_max, w_v)
             for m in range(M):
+                g = hG[m, t]
                 b = hB[m, t]
-                # |u + b e_j|^2 = |u|^2 + b (2 u_j + b)
-                out[k, m, 0] += _speed_term(math.sqrt(sq + b * (2.0 * u0 + b)), speed_max,
-                                            w_v) - base
-                out[k, m, 1] += _speed_term(math.sqrt(sq + b * (2.0 * u1 + b)), speed_max,
-                                            w_v) - base
-                out[k, m, 2] += _speed_term(math.sqrt(sq + b * (2.0 * u2 + b)), speed_max,
-                                            w_v) - base
+                # (e + g)^2 - e^2 = g (2 e + g); |u + b e_j|^2 = |u|^2 + b (2 u_j + b)
+                acc[m, 0] += (goal_q[0] * g * (2.0 * e0 + g) + 0.5 * r[0] * b * (2.0 * u0 + b)
+                              + _speed_term_sq(sq + b * (2.0 * u0 + b), below2, speed_max, w_v)
+                              - base)
+                acc[m, 1] += (goal_q[1] * g * (2.0 * e1 + g) + 0.5 * r[1] * b * (2.0 * u1 + b)
+                              + _speed_term_sq(sq + b * (2.0 * u1 + b), below2, speed_max, w_v)
+                              - base)
+                acc[m, 2] += (goal_q[2] * g * (2.0 * e2 + g) + 0.5 * r[2] * b * (2.0 * u2 + b)
+                              + _speed_term_sq(sq + b * (2.0 * u2 + b), below2, speed_max, w_v)
+                              - base)
+        out[k] = acc
     return out
 
 
@@ -285,4 +306,5 @@ def warm_up() -> None:
                 np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0, np.zeros(3), np.ones(3), np.ones(3),
                 np.ones(2))
-    fd_speed_costs(np.zeros((1, 2, 3)), np.zeros((1, 2)), 1.0, 1.0)
+    fd_state_costs(np.zeros((1, 3, 3)), np.zeros((1, 2, 3)), np.zeros((1, 2)), np.zeros((1, 2)),
+                   np.zeros(3), np.ones(3), np.ones(3), 1.0, 1.0)

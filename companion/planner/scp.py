@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.planner.kernels import fd_ne_costs, fd_speed_costs
+from companion.planner.kernels import fd_ne_costs, fd_state_costs
 from companion.planner.mppi import MppiPlanner, Samples, StepContext
 from companion.planner.obstacles import ScanDistanceField, distance_ne
 from companion.planner.params import PlannerConfig
@@ -77,10 +77,9 @@ class ScpSvgdPlanner(ScpPlanner):
         """Forward differences (S(theta + h e_mj) - S(theta)) / h, (K, M, 3), as the paper.
 
         Perturbing theta[m, j] by h moves pos[:, 1:, j] by h G[1:, m] and ctrl[:, :, j] by
-        h B[:, m], so no rollout is redone. The goal and control terms are quadratic per axis:
-        their change is 2h sum_t G e + h^2 sum_t G^2 (exact, no lookup). The speed term is
-        re-evaluated on the moved speeds |u + h B e_j| (``kernels.fd_speed_costs``); the
-        distance terms need new lookups
+        h B[:, m], so no rollout is redone. The goal and control terms are quadratic per axis
+        and the speed term depends on |u| only: their change needs no lookup
+        (``kernels.fd_state_costs``); the distance terms need new lookups
         only for north/east moves (the distance ignores down, so a down move changes nothing),
         and each moves one coordinate, so the other is shared (``distance_ne``, (K, M, T)).
         With the geodesic goal only its down part is quadratic; its north/east part is looked
@@ -88,20 +87,16 @@ class ScpSvgdPlanner(ScpPlanner):
         """
         h = self.config.svgd.fd_step_m_s
         p = self.cost_params
-        q, r = self._cost.q, self._cost.r
-        pos, ctrl = samples.pos, samples.ctrl
-        G = self.rollout_matrix[1:].T  # (M, T)
-        B = self.spline.T  # (M, T)
-        err = pos[:, 1:, :] - ctx.goal_ned_m  # (K, T, 3)
+        pos = samples.pos
+        hG = h * self.rollout_matrix[1:].T  # (M, T) move of every predicted state
+        q = self._cost.q
         goal_q = q if ctx.geodesic is None else q * np.array([0.0, 0.0, 1.0])  # looked up below
-        quadratic = goal_q * (
-            2 * h * (G @ err) + h * h * (G * G).sum(axis=1)[:, None]
-        ) + 0.5 * r * (2 * h * (B @ ctrl) + h * h * (B * B).sum(axis=1)[:, None])
-        speed = fd_speed_costs(np.ascontiguousarray(ctrl), np.ascontiguousarray(h * B),
-                               p.speed_max_m_s, p.speed_weight_s_m)  # (K, M, 3)
-        hG = h * G  # (M, T) north or east move of every predicted state
-        quadratic[:, :, :2] += self._moved_ne_costs(ctx, pos, hG, samples.d)
-        return (quadratic + speed) / h
+        change = fd_state_costs(np.ascontiguousarray(pos), np.ascontiguousarray(samples.ctrl),
+                                np.ascontiguousarray(hG), np.ascontiguousarray(h * self.spline.T),
+                                ctx.goal_ned_m, goal_q, self._cost.r, p.speed_max_m_s,
+                                p.speed_weight_s_m)  # (K, M, 3)
+        change[:, :, :2] += self._moved_ne_costs(ctx, pos, hG, samples.d)
+        return change / h
 
     def _moved_ne_costs(
         self, ctx: StepContext, pos: np.ndarray, hG: np.ndarray, d: np.ndarray

@@ -65,12 +65,18 @@ def dijkstra_csgraph(free: np.ndarray, n: int, seeds: np.ndarray, seed_cells: np
     return dist
 
 
-def fd_speed_costs(ctrl: np.ndarray, hB: np.ndarray, speed_max_m_s: float,
+def fd_state_costs(pos: np.ndarray, ctrl: np.ndarray, hG: np.ndarray, hB: np.ndarray,
+                   goal: np.ndarray, goal_q: np.ndarray, r: np.ndarray, speed_max_m_s: float,
                    w_v: float) -> np.ndarray:
-    """kernels.fd_speed_costs with numpy: (K, M, 3) for ctrl (K, T, 3), hB (M, T)."""
+    """kernels.fd_state_costs with numpy: (K, M, 3) for pos (K, T+1, 3), ctrl (K, T, 3),
+    hG, hB (M, T): the quadratic terms in closed form, the speed term re-evaluated."""
+    err = pos[:, 1:, :] - goal  # (K, T, 3)
+    quadratic = goal_q * (2 * (hG @ err) + (hG * hG).sum(axis=1)[:, None]) + 0.5 * r * (
+        2 * (hB @ ctrl) + (hB * hB).sum(axis=1)[:, None])
     speed2 = np.einsum("ktj,ktj->kt", ctrl, ctrl)  # (K, T)
     base = speed_cost_from_speed(np.sqrt(speed2), speed_max_m_s, w_v)  # (K,)
     # |u + b e_j|^2 = |u|^2 + b (2 u_j + b), for every (k, m, j, t)
     b = hB[None, :, None, :]  # (1, M, 1, T)
     moved2 = speed2[:, None, None, :] + b * (2 * ctrl.transpose(0, 2, 1)[:, None] + b)
-    return speed_cost_from_speed(np.sqrt(moved2), speed_max_m_s, w_v) - base[:, None, None]
+    speed = speed_cost_from_speed(np.sqrt(moved2), speed_max_m_s, w_v) - base[:, None, None]
+    return quadratic + speed

@@ -11,7 +11,7 @@ from companion.planner import (
     make_planner,
 )
 from companion.planner.goal import GeodesicGoal
-from companion.planner.kernels import fd_speed_costs
+from companion.planner.kernels import fd_state_costs
 from companion.planner.mppi import StepContext
 from tests.unit.planner import oracles
 
@@ -102,12 +102,18 @@ def test_fused_batch_score_on_cylinders_matches_numpy(rng, count):
     np.testing.assert_allclose(score, score_np, rtol=1e-10)
 
 
-def test_fd_speed_costs_match_numpy(rng):
-    ctrl = rng.normal(0.0, 1.2, size=(50, 150, 3))  # about half the controls over 1.5 m/s
-    hB = 0.01 * rng.uniform(-1.0, 1.0, size=(4, 150))
-    got = fd_speed_costs(ctrl, hB, 1.5, 10.0)
-    want = oracles.fd_speed_costs(ctrl, hB, 1.5, 10.0)
-    assert np.abs(want).max() > 1.0  # some moves cross the limit (the step of C's 1)
+def test_fd_state_costs_match_numpy(rng):
+    K, T, M = 50, 150, 4
+    pos = rng.uniform(-10.0, 10.0, size=(K, T + 1, 3))
+    ctrl = rng.normal(0.0, 1.2, size=(K, T, 3))  # about half the controls over 1.5 m/s
+    hG = 0.01 * rng.uniform(-1.0, 1.0, size=(M, T))
+    hB = 0.01 * rng.uniform(-1.0, 1.0, size=(M, T))
+    args = (pos, ctrl, hG, hB, np.array([3.0, -1.0, -2.0]), np.array([0.5, 0.5, 2.0]),
+            np.array([0.1, 0.2, 0.3]), 1.5, 10.0)
+    got = fd_state_costs(*args)
+    want = oracles.fd_state_costs(*args)
+    speed_only = oracles.fd_state_costs(*args[:5], np.zeros(3), np.zeros(3), *args[7:])
+    assert np.abs(speed_only).max() > 1.0  # some moves cross the limit (the step of C's 1)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
 
