@@ -15,7 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.planner.goal import GeodesicGoal
-from companion.planner.kernels import NO_CYLINDERS, NO_FIELD, NO_GEODESIC, batch_costs
+from companion.planner.kernels import (
+    NO_CYLINDERS,
+    NO_FIELD,
+    NO_GEODESIC,
+    analytic_gradient,
+    batch_costs,
+)
 from companion.planner.obstacles import CylinderDistance, ObstacleDistance, ScanDistanceField
 from companion.planner.params import CostParams
 
@@ -87,6 +93,16 @@ class CostGradient:
     d_ctrl: np.ndarray
 
 
+def _obstacle_args(obstacles: ObstacleDistance) -> tuple | None:
+    """(fcoef, f_shape, f_grid, cylinders) for the compiled kernels, None for an obstacle
+    model they do not read (the numpy path)."""
+    if isinstance(obstacles, ScanDistanceField):
+        return (*obstacles.kernel_grid(), NO_CYLINDERS)
+    if isinstance(obstacles, CylinderDistance):
+        return NO_FIELD, np.array([2, 2], dtype=np.int64), np.zeros(4), obstacles.cylinders
+    return None
+
+
 class TrajectoryCost:
     """Sums the terms for a batch of rollouts; weights come from ``CostParams``."""
 
@@ -130,20 +146,41 @@ class TrajectoryCost:
         """(d (K, T), S (K,)) for rollouts pos (K, T+1, 3), ctrl (K, T, 3): ``distances``
         then ``from_parts``; on the scan field and on exact cylinders in one compiled pass
         (``kernels.batch_costs``)."""
-        if isinstance(obstacles, ScanDistanceField):
-            fcoef, f_shape, f_grid = obstacles.kernel_grid()
-            cylinders = NO_CYLINDERS
-        elif isinstance(obstacles, CylinderDistance):
-            fcoef, f_shape, f_grid = NO_FIELD, np.array([2, 2], dtype=np.int64), np.zeros(4)
-            cylinders = obstacles.cylinders
-        else:
+        grids = _obstacle_args(obstacles)
+        if grids is None:
             d = self.distances(pos, obstacles)
             return d, self.from_parts(pos, ctrl, d, goal_ned_m, geodesic)
+        return batch_costs(np.ascontiguousarray(pos), np.ascontiguousarray(ctrl), *grids,
+                           *self._term_args(geodesic), *self._state_args(goal_ned_m))
+
+    def theta_gradient(
+        self,
+        pos: np.ndarray,
+        ctrl: np.ndarray,
+        goal_ned_m: np.ndarray,
+        obstacles: ObstacleDistance,
+        geodesic: GeodesicGoal | None,
+        G: np.ndarray,
+        B: np.ndarray,
+    ) -> np.ndarray:
+        """dS/dtheta (K, M, 3) = G' dS/dpos + B' dS/dctrl for rollouts pos = origin + G theta
+        (G (T, M), the predicted states), ctrl = B theta (B (T, M)): ``gradient`` and the
+        chain rule, in one compiled pass on the scan field and exact cylinders
+        (``kernels.analytic_gradient``)."""
+        grids = _obstacle_args(obstacles)
+        if grids is None:
+            _, _, g = self.gradient(pos, ctrl, goal_ned_m, obstacles, geodesic)
+            return G.T @ g.d_pos + B.T @ g.d_ctrl
+        return analytic_gradient(np.ascontiguousarray(pos), np.ascontiguousarray(ctrl), *grids,
+                                 *self._term_args(geodesic), *self._state_args(goal_ned_m),
+                                 self._collision_slope, np.ascontiguousarray(G.T),
+                                 np.ascontiguousarray(B.T))
+
+    def _state_args(self, goal_ned_m: np.ndarray) -> tuple:
+        """(goal, q, r, (u_max, w_v)) as the kernels take them."""
         p = self.params
-        return batch_costs(np.ascontiguousarray(pos), np.ascontiguousarray(ctrl), fcoef,
-                           f_shape, f_grid, cylinders, *self._term_args(geodesic),
-                           np.asarray(goal_ned_m, dtype=float), self.q, self.r,
-                           np.array([p.speed_max_m_s, p.speed_weight_s_m]))
+        return (np.asarray(goal_ned_m, dtype=float), self.q, self.r,
+                np.array([p.speed_max_m_s, p.speed_weight_s_m]))
 
     def kernel_args(self, field: ScanDistanceField, geodesic: GeodesicGoal | None) -> tuple:
         """The field, cost-term and geodesic arguments of ``kernels.fd_ne_costs``, in order."""

@@ -5,6 +5,7 @@ that stays in the planner as the general path and the tests' oracle:
   every state and control moved;
 - ``batch_costs``: a batch's distances (scan field or exact cylinders) and whole cost
   (``TrajectoryCost.score``);
+- ``analytic_gradient``: SCP's analytic gradient through the spline and the rollout;
 - ``fd_ne_costs``: the distance-dependent part of SCP's forward-difference gradient
   (``ScpSvgdPlanner._numeric_gradient``): every state moved north or east by h G[m], looked up
   in the scan field and the geodesic grid, and summed per sample, without (K, M, T)
@@ -183,6 +184,110 @@ def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef,
     return d, S
 
 
+@njit(cache=True, inline="always")
+def _value_and_slope(coef, stride, top_i, top_j, last_i, last_j, origin_n, origin_e, inv_res,
+                     res, north, east):
+    """(value, d/dnorth, d/deast) of a bilinear grid as ``distance_and_gradient`` and
+    ``GeodesicGoal.geodesic_and_gradient_ne`` give them: outside the grid, each coordinate
+    that was clamped takes its share of the direction away from the grid."""
+    v, _, _, sn, se, _ = _bilinear(coef, stride, top_i, top_j, last_i, last_j, origin_n,
+                                   origin_e, inv_res, res, north, east)
+    gn = (north - origin_n) * inv_res
+    ge = (east - origin_e) * inv_res
+    on = gn - min(max(gn, 0.0), top_i)
+    oe = ge - min(max(ge, 0.0), top_j)
+    if on != 0.0 or oe != 0.0:
+        out = max(math.sqrt(on * on + oe * oe), 1e-12)
+        if on != 0.0:
+            sn = on / out
+        if oe != 0.0:
+            se = oe / out
+    return v, sn, se
+
+
+@njit(cache=True, inline="always")
+def _nearest_cylinder_slope(north, east, cylinders, cand, m):
+    """(distance, d/dnorth, d/deast) to the nearest of cylinders[cand[:m]], as
+    CylinderDistance.distance_and_gradient (FAR_DISTANCE_M and no slope with none)."""
+    if cylinders.shape[0] == 0:
+        return FAR_DISTANCE_M, 0.0, 0.0
+    best, bn, be = np.inf, 0.0, 0.0
+    for i in range(m):
+        c = cand[i]
+        dn = north - cylinders[c, 0]
+        de = east - cylinders[c, 1]
+        centre = math.sqrt(dn * dn + de * de)
+        if centre - cylinders[c, 2] < best:
+            best, bn, be = centre - cylinders[c, 2], dn, de
+    norm = max(math.sqrt(bn * bn + be * be), 1e-12)
+    return best, bn / norm, be / norm
+
+
+@njit(cache=True, nogil=True)
+def analytic_gradient(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef, g_grid,
+                      q_h, goal, q, r, speed_terms, collision_slope, GT, BT):
+    """dS/dtheta (K, M, 3) = G' dS/dpos + B' dS/dctrl in one pass: ``TrajectoryCost.gradient``
+    and the chain rule of ``ScpSvgdPlanner._analytic_gradient``. Arguments as
+    ``batch_costs``; collision_slope: the gradient's collision ramp (cost.CostGradient);
+    GT = G[1:].T and BT = B.T, (M, T)."""
+    K, T = ctrl.shape[0], ctrl.shape[1]
+    M = GT.shape[0]
+    field = fcoef.shape[0] > 0
+    ny = f_shape[1]
+    f_ti, f_tj = f_shape[0] - 1.0, f_shape[1] - 1.0
+    f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
+    f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
+    w_d, min_d, col_d = cost_terms[0], cost_terms[1], cost_terms[2]
+    geo = gcoef.shape[0] > 0
+    gn_ = int(g_grid[0]) if geo else 2
+    g_top = gn_ - 1.0
+    g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
+    u_max, w_v = speed_terms[0], speed_terms[1]
+    out = np.zeros((K, M, 3))
+    cand = np.empty(cylinders.shape[0], dtype=np.int64)
+    m_c = 0
+    for k in range(K):
+        for t0 in range(0, T, CHUNK_STEPS):
+            t1 = min(t0 + CHUNK_STEPS, T)
+            if not field:
+                m_c = _cylinder_candidates(pos[k, t0 + 1:t1 + 1, 0], pos[k, t0 + 1:t1 + 1, 1],
+                                           cylinders, cand)
+            for t in range(t0, t1):
+                n0, e0, z0 = pos[k, t + 1, 0], pos[k, t + 1, 1], pos[k, t + 1, 2]
+                if field:
+                    dk, sn, se = _value_and_slope(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe,
+                                                  f_inv, f_res, n0, e0)
+                else:
+                    dk, sn, se = _nearest_cylinder_slope(n0, e0, cylinders, cand, m_c)
+                barrier = -w_d / (dk * dk) if dk > min_d else 0.0
+                if dk <= col_d:
+                    barrier -= collision_slope
+                p0, p1 = barrier * sn, barrier * se
+                if geo:
+                    g, gsn, gse = _value_and_slope(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2,
+                                                   g_on, g_oe, g_inv, g_res, n0, e0)
+                    p0 += 2.0 * q_h * g * gsn
+                    p1 += 2.0 * q_h * g * gse
+                else:
+                    p0 += 2.0 * q[0] * (n0 - goal[0])
+                    p1 += 2.0 * q[1] * (e0 - goal[1])
+                p2 = 2.0 * q[2] * (z0 - goal[2])
+                u0, u1, u2 = ctrl[k, t, 0], ctrl[k, t, 1], ctrl[k, t, 2]
+                c0, c1, c2 = u0 * r[0], u1 * r[1], u2 * r[2]
+                speed = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+                if speed > u_max:
+                    s = w_v / max(speed, 1e-12)
+                    c0 += s * u0
+                    c1 += s * u1
+                    c2 += s * u2
+                for m in range(M):
+                    a, b = GT[m, t], BT[m, t]
+                    out[k, m, 0] += a * p0 + b * c0
+                    out[k, m, 1] += a * p1 + b * c1
+                    out[k, m, 2] += a * p2 + b * c2
+    return out
+
+
 @njit(cache=True, nogil=True)
 def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_grid, q_h):
     """Change of the distance terms (and, with a geodesic grid, of Q_h sum_t geo^2) when
@@ -306,5 +411,10 @@ def warm_up() -> None:
                 np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0, np.zeros(3), np.ones(3), np.ones(3),
                 np.ones(2))
+    analytic_gradient(np.zeros((1, 2, 3)), np.zeros((1, 1, 3)), fcoef,
+                      np.array([2, 2], dtype=np.int64), np.array([0.0, 0.0, 1.0, 1.0]),
+                      NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
+                      np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0, np.zeros(3), np.ones(3),
+                      np.ones(3), np.ones(2), 1.0, np.zeros((1, 1)), np.zeros((1, 1)))
     fd_state_costs(np.zeros((1, 3, 3)), np.zeros((1, 2, 3)), np.zeros((1, 2)), np.zeros((1, 2)),
                    np.zeros(3), np.ones(3), np.ones(3), 1.0, 1.0)

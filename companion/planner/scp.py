@@ -68,10 +68,9 @@ class ScpSvgdPlanner(ScpPlanner):
 
     def _analytic_gradient(self, ctx: StepContext, samples: Samples) -> np.ndarray:
         """dS/dtheta (K, M, 3) = G' dS/dpos + B' dS/dctrl (chain rule through A, B, the field)."""
-        _, _, g = self._cost.gradient(
-            samples.pos, samples.ctrl, ctx.goal_ned_m, ctx.obstacles, ctx.geodesic
-        )
-        return self.rollout_matrix[1:].T @ g.d_pos + self.spline.T @ g.d_ctrl
+        return self._cost.theta_gradient(samples.pos, samples.ctrl, ctx.goal_ned_m,
+                                         ctx.obstacles, ctx.geodesic, self.rollout_matrix[1:],
+                                         self.spline)
 
     def _numeric_gradient(self, ctx: StepContext, samples: Samples) -> np.ndarray:
         """Forward differences (S(theta + h e_mj) - S(theta)) / h, (K, M, 3), as the paper.

@@ -102,6 +102,34 @@ def test_fused_batch_score_on_cylinders_matches_numpy(rng, count):
     np.testing.assert_allclose(score, score_np, rtol=1e-10)
 
 
+@pytest.mark.parametrize("obstacles", ["field", "field+geodesic", "cylinders", "nothing"])
+def test_compiled_analytic_gradient_matches_numpy(rng, obstacles):
+    field = _forest_field(rng)
+    planner = make_planner(PlannerConfig(), np.random.default_rng(0))
+    cost = planner._cost
+    geo = None
+    if obstacles == "field+geodesic":
+        geo = GeodesicGoal.build(field, GOAL_NED_M, np.zeros(2), cost.q, 0.5, 15.0, 0.25, 4.0,
+                                 0.5)
+    model = {"cylinders": CylinderDistance(np.column_stack([
+        rng.uniform(-15.0, 15.0, size=(40, 2)), rng.uniform(0.2, 0.8, size=40)])),
+        "nothing": CylinderDistance(np.zeros((0, 3)))}.get(obstacles, field)
+    K, T, M = 40, 150, 4
+    pos = np.zeros((K, T + 1, 3))
+    # spread over the forest and past the grid's edge (its clamp), some in collision
+    pos[:, 1:, :2] = rng.uniform(-20.0, 20.0, size=(K, T, 2))
+    pos[:, 1:, 2] = rng.uniform(-3.0, -1.0, size=(K, T))
+    ctrl = rng.normal(0.0, 1.2, size=(K, T, 3))
+    G, B = rng.uniform(-0.1, 0.1, size=(T, M)), rng.uniform(-1.0, 1.0, size=(T, M))
+    got = cost.theta_gradient(pos, ctrl, GOAL_NED_M, model, geo, G, B)
+    generic = Generic(field) if model is field else model
+    _, d, g = cost.gradient(pos, ctrl, GOAL_NED_M, generic, geo)
+    want = G.T @ g.d_pos + B.T @ g.d_ctrl
+    if obstacles != "nothing":
+        assert (d <= planner.cost_params.collision_distance_m).any()
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
 def test_fd_state_costs_match_numpy(rng):
     K, T, M = 50, 150, 4
     pos = rng.uniform(-10.0, 10.0, size=(K, T + 1, 3))
