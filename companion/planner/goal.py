@@ -30,7 +30,8 @@ from companion.planner.grids import (
     fill_unreached,
     grid_dijkstra,
 )
-from companion.planner.obstacles import ObstacleDistance, distance_ne
+from companion.planner.kernels import field_on_grid
+from companion.planner.obstacles import ObstacleDistance, ScanDistanceField, distance_ne
 
 
 class GeodesicGoal:
@@ -83,11 +84,14 @@ class GeodesicGoal:
         center = np.asarray(center_ne_m, dtype=float).reshape(2)
         n = int(np.ceil(2 * half_width_m / resolution_m)) + 1
         origin = center - half_width_m
-        axis = np.arange(n) * resolution_m
-        d = np.asarray(
-            distance_ne(obstacles, origin[0] + axis[:, None], origin[1] + axis[None, :]),
-            dtype=float,
-        )  # (n, n)
+        if isinstance(obstacles, ScanDistanceField):
+            d = field_on_grid(*obstacles.kernel_grid(), origin[0], origin[1], resolution_m, n)
+        else:
+            axis = np.arange(n) * resolution_m
+            d = np.asarray(
+                distance_ne(obstacles, origin[0] + axis[:, None], origin[1] + axis[None, :]),
+                dtype=float,
+            )  # (n, n)
         free, factor = clearance_factor(d, blocked_distance_m, clearance_weight,
                                         clearance_width_m)  # (n*n,) each
         goal_grid = (goal[:2] - origin) / resolution_m  # goal in grid units

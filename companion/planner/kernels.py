@@ -3,6 +3,7 @@ that stays in the planner as the general path and the tests' oracle:
 
 - ``fd_state_costs``: the goal's quadratic, control and speed terms' part of that gradient,
   every state and control moved;
+- ``field_on_grid``: the scan field sampled at the geodesic goal's nodes;
 - ``batch_costs``: a batch's distances (scan field or exact cylinders) and whole cost
   (``TrajectoryCost.score``);
 - ``analytic_gradient``: SCP's analytic gradient through the spline and the rollout;
@@ -29,6 +30,7 @@ from numba import njit
 
 from companion.planner import grids
 from companion.planner.obstacles import FAR_DISTANCE_M
+from companion.planner.svgd import svgd_direction
 
 NO_GEODESIC = np.zeros((0, 4))  # the geodesic coefficients to pass for "no geodesic term"
 NO_FIELD = np.zeros((0, 4), dtype=np.float32)  # the field coefficients to pass for cylinders
@@ -122,6 +124,22 @@ def _nearest_cylinder(north, east, cylinders, cand, m):
         de = east - cylinders[c, 1]
         best = min(best, math.sqrt(dn * dn + de * de) - cylinders[c, 2])
     return best
+
+
+@njit(cache=True, nogil=True)
+def field_on_grid(fcoef, f_shape, f_grid, origin_n, origin_e, step, n):
+    """The scan field's distance (n, n) at the nodes origin + (i, j) * step (m) of another
+    grid (the geodesic goal's), as ``ScanDistanceField.distance_ne``."""
+    ny = f_shape[1]
+    f_ti, f_tj = f_shape[0] - 1.0, f_shape[1] - 1.0
+    f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
+    f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
+    d = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            d[i, j] = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res,
+                                origin_n + i * step, origin_e + j * step)[0]
+    return d
 
 
 @njit(cache=True, nogil=True)
@@ -402,6 +420,9 @@ def warm_up() -> None:
     """Compile (or load from the cache) every kernel and grid transform with the argument
     types the planner passes, so that the first plan does not pay for it."""
     grids.warm_up()
+    svgd_direction(np.zeros((2, 3)), np.zeros((2, 3)))
+    field_on_grid(np.zeros((4, 4), dtype=np.float32), np.array([2, 2], dtype=np.int64),
+                  np.array([0.0, 0.0, 1.0, 1.0]), 0.0, 0.0, 1.0, 2)
     pts = np.zeros((1, 2))
     fcoef = np.zeros((4, 4), dtype=np.float32)
     fd_ne_costs(pts, pts, np.zeros((1, 2)), fcoef, np.array([2, 2], dtype=np.int64),

@@ -26,6 +26,7 @@ class ScpPlanner(MppiPlanner):
         self._knots_s = knot_times_s(scp.num_control_points, dyn.horizon_steps, dyn.dt_s)
         times = np.arange(dyn.horizon_steps) * dyn.dt_s
         self.spline = spline_matrix(self._knots_s, times, scp.spline_bc)  # B (T, M)
+        self._spline_pinv = np.linalg.pinv(self.spline)  # (M, T) least squares onto the knots
         super().__init__(config, rng)
 
     def _use_dynamics(self) -> None:
@@ -34,7 +35,7 @@ class ScpPlanner(MppiPlanner):
 
     def _theta_of(self, controls: np.ndarray) -> np.ndarray:
         """Least-squares control points (M, 3) of controls (T, 3)."""
-        return np.linalg.lstsq(self.spline, controls, rcond=None)[0]
+        return self._spline_pinv @ controls
 
     def _num_params(self) -> int:
         return self.config.scp.num_control_points
@@ -60,7 +61,8 @@ class ScpSvgdPlanner(ScpPlanner):
         for _ in range(svgd.iterations):
             grad_cost = gradient(ctx, samples)  # (K, M, 3)
             grad_logp = grad_log_likelihood(samples.cost, grad_cost).reshape(K, -1)
-            phi = svgd_direction(samples.noise.reshape(K, -1), grad_logp)
+            phi = svgd_direction(np.ascontiguousarray(samples.noise.reshape(K, -1)),
+                                 np.ascontiguousarray(grad_logp))
             if self.config.mppi.brake_sample:
                 phi[-1] = 0.0  # the stop sample stays the stop (it still repels the others)
             samples = self._evaluate(ctx, samples.noise + svgd.step_size * phi.reshape(K, -1, 3))

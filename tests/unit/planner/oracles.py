@@ -80,3 +80,15 @@ def fd_state_costs(pos: np.ndarray, ctrl: np.ndarray, hG: np.ndarray, hB: np.nda
     moved2 = speed2[:, None, None, :] + b * (2 * ctrl.transpose(0, 2, 1)[:, None] + b)
     speed = speed_cost_from_speed(np.sqrt(moved2), speed_max_m_s, w_v) - base[:, None, None]
     return quadratic + speed
+
+
+def svgd_direction(x: np.ndarray, grad_logp: np.ndarray) -> np.ndarray:
+    """svgd.svgd_direction with numpy: phi (K, D) for particles x (K, D)."""
+    K = x.shape[0]
+    sigma = float(np.median(np.einsum("kd,kd->k", x, x))) / np.log(max(K, 2))
+    sigma = sigma if sigma > 0 else 1.0
+    sq = np.einsum("kd,kd->k", x, x)
+    dist2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * x @ x.T, 0.0)  # (K, K)
+    kern = np.exp(-dist2 / sigma)
+    repulsion = (2.0 / sigma) * (kern.sum(axis=1)[:, None] * x - kern @ x)
+    return (kern @ grad_logp + repulsion) / K

@@ -11,8 +11,9 @@ from companion.planner import (
     make_planner,
 )
 from companion.planner.goal import GeodesicGoal
-from companion.planner.kernels import fd_state_costs
+from companion.planner.kernels import fd_state_costs, field_on_grid
 from companion.planner.mppi import StepContext
+from companion.planner.svgd import svgd_direction
 from tests.unit.planner import oracles
 
 GOAL_NED_M = np.array([14.0, 1.0, -2.0])
@@ -128,6 +129,26 @@ def test_compiled_analytic_gradient_matches_numpy(rng, obstacles):
     if obstacles != "nothing":
         assert (d <= planner.cost_params.collision_distance_m).any()
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("K", [1, 2, 50])
+def test_svgd_direction_matches_numpy(rng, K):
+    x = rng.normal(0.0, 0.5, size=(K, 12))
+    grad_logp = rng.normal(0.0, 1e-3, size=(K, 12))
+    np.testing.assert_allclose(svgd_direction(x, grad_logp), oracles.svgd_direction(x, grad_logp),
+                               rtol=1e-9, atol=1e-12)
+    zero = np.zeros((K, 12))  # bandwidth 0 falls back to 1
+    np.testing.assert_allclose(svgd_direction(zero, grad_logp),
+                               oracles.svgd_direction(zero, grad_logp), rtol=1e-9, atol=1e-12)
+
+
+def test_field_on_grid_matches_the_fields_lookup(rng):
+    field = _forest_field(rng)
+    n, step, origin = 121, 0.25, np.array([-18.0, -12.0])  # reaches past the field's edge
+    got = field_on_grid(*field.kernel_grid(), origin[0], origin[1], step, n)
+    axis = np.arange(n) * step
+    want = field.distance_ne(origin[0] + axis[:, None], origin[1] + axis[None, :])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
 def test_fd_state_costs_match_numpy(rng):
