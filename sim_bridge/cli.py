@@ -1,8 +1,8 @@
 """``scp-sim``: run the simulated autopilot, make worlds, or proxy a real autopilot.
 
     scp-sim --world forest_b --autopilot px4 --connect udpout:127.0.0.1:14540 [--gcs URL]
-            [--speed F] [--seed N] [--record FILE] [--boot-time S] [--duration S]
-            [--lidar-sectors N] [--lidar-fine] [faults ...]
+            [--home LAT,LON[,ALT]] [--speed F] [--seed N] [--record FILE] [--boot-time S]
+            [--duration S] [--lidar-sectors N] [--lidar-fine] [faults ...]
     scp-sim world --random --seed N --out FILE | --show NAME
     scp-sim proxy --world FILE --autopilot-url URL --companion-url URL [--record FILE]
     scp-sim calibrate --firmware px4|arducopter --out DIR | --from-csv FILE --out DIR
@@ -67,6 +67,20 @@ def _sectors(text: str) -> int:
     return v
 
 
+def _home(text: str) -> tuple[float, ...]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(v) for v in parts)
+    except ValueError:
+        values = ()
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected LAT,LON or LAT,LON,ALT_AMSL, got {text!r}")
+    if not (-90.0 <= values[0] <= 90.0 and -180.0 <= values[1] <= 180.0):
+        raise argparse.ArgumentTypeError(
+            f"latitude must be in [-90, 90] and longitude in [-180, 180], got {text!r}")
+    return values
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-level", default="INFO",
                    choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="logging level")
@@ -96,6 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", metavar="FILE", help="write the FlightRecord JSON at exit")
     p.add_argument("--boot-time", type=_non_negative, metavar="S",
                    help="sim seconds until EKF/GPS are ready (default px4 5, ardupilot 40)")
+    p.add_argument("--home", type=_home, metavar="LAT,LON[,ALT]",
+                   help="home latitude, longitude (degrees) and altitude AMSL (m) sent in "
+                   "HOME_POSITION and GLOBAL_POSITION_INT (default: the firmware's SITL home, "
+                   "PX4 Zurich 47.397742,8.545594,488, ArduPilot CMAC -35.363261,149.16523,584)")
     p.add_argument("--guid-timeout", type=_positive, metavar="S", default=3.0,
                    help="ArduPilot: GUID_TIMEOUT, how long GUIDED flies the last velocity "
                    "setpoint once they stop (default 3, the firmware default)")
@@ -179,12 +197,15 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         rng=np.random.default_rng(args.seed))
     if px4:
         ap_params = px4_params() if args.boot_time is None else px4_params(args.boot_time)
-        autopilot = Px4(ap_params, sim)
     else:
         ap_params = (ardupilot_params() if args.boot_time is None
                      else ardupilot_params(args.boot_time))
         ap_params = dataclasses.replace(ap_params, guided_timeout_s=args.guid_timeout)
-        autopilot = ArduPilot(ap_params, sim)
+    if args.home is not None:
+        home = dict(zip(("home_lat_deg", "home_lon_deg", "home_alt_amsl_m"), args.home,
+                        strict=False))
+        ap_params = dataclasses.replace(ap_params, **home)
+    autopilot = Px4(ap_params, sim) if px4 else ArduPilot(ap_params, sim)
     try:
         links = [Link("companion", open_link(args.connect))]
         if args.gcs:

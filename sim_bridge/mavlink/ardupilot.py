@@ -75,6 +75,7 @@ class ArduPilot(Autopilot):
 
     name = "ardupilot"
     autopilot_type = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    projection = "equirect"  # Location::offset
     flight_sw_version = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
     setpoint_frames = frozenset({
         mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,

@@ -130,6 +130,7 @@ class Autopilot:
     refused_streams: frozenset[int] = frozenset()
     acks_set_mode = False  # answer the SET_MODE message with COMMAND_ACK command=11
     prearm_present = True  # SYS_STATUS marks MAV_SYS_STATUS_PREARM_CHECK present
+    projection = "aeqd"  # local NED -> lat/lon (sim_bridge.mavlink.geodesy)
     # behaviour kinds a mode maps to: hold, pilot, external, takeoff, land
     needs_position = frozenset({"hold", "external", "takeoff", "land"})
 

@@ -127,6 +127,7 @@ class Bridge:
         self._stop = False
         self.received = 0
         self.sent = 0
+        self.forwarded = 0
 
     def stop(self) -> None:
         self._stop = True
@@ -173,12 +174,28 @@ class Bridge:
                 if msg.get_srcSystem() == ap.sysid and msg.get_srcComponent() == ap.compid:
                     ap.ignore("message_from_own_id", f"link={link.name} type={kind}")
                     continue
+                if link.name == "companion":
+                    self._route(msg, link)
                 try:
                     replies = inbound.handle(ap, msg, now_s)
                 except INPUT_ERRORS as exc:
                     ap.ignore("rejected_message", f"link={link.name} type={kind} error={exc}")
                     continue
                 self._send_replies(replies, link, now_s, now_wall)
+
+    def _route(self, msg: Any, source: Link) -> None:
+        """Forward a broadcast message (no target, or target system 0) from the companion to
+        the other links byte for byte, as the firmware's MAVLink routing does (PX4 with
+        forwarding on, as its SITL starts every link; ArduPilot always): the ground station
+        sees the companion's HEARTBEAT, STATUSTEXT and NAMED_VALUE_FLOAT. The other direction
+        (ground station to companion) is not forwarded yet."""
+        if getattr(msg, "target_system", 0) != 0:
+            return
+        buf = msg.get_msgbuf()
+        for link in self.links:
+            if link is not source:
+                link.write(bytes(buf))
+                self.forwarded += 1
 
     # ----- periodic output ---------------------------------------------------------------
     def _telemetry(self, now_s: float, now_wall: float) -> None:

@@ -11,8 +11,8 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.mavlink.autopilot import MSG_ODOMETRY, Autopilot
+from sim_bridge.mavlink.geodesy import ned_to_lat_lon_deg
 
-EARTH_RADIUS_M = 6378137.0
 _HEALTH_ALWAYS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
     | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -28,12 +28,12 @@ _PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 def global_position(ap: Autopilot, pos_ned_m: np.ndarray) -> tuple[int, int, int, int]:
-    """(lat e7, lon e7, alt AMSL mm, relative alt mm) of a local NED position."""
+    """(lat e7, lon e7, alt AMSL mm, relative alt mm) of a local NED position, projected
+    about home with the personality's firmware projection (sim_bridge.mavlink.geodesy)."""
     p = ap.params
-    lat0 = math.radians(p.home_lat_deg)
     dn, de = pos_ned_m[0] - ap.home_ned_m[0], pos_ned_m[1] - ap.home_ned_m[1]
-    lat = p.home_lat_deg + math.degrees(dn / EARTH_RADIUS_M)
-    lon = p.home_lon_deg + math.degrees(de / (EARTH_RADIUS_M * math.cos(lat0)))
+    lat, lon = ned_to_lat_lon_deg(float(dn), float(de), p.home_lat_deg, p.home_lon_deg,
+                                  ap.projection)
     rel_m = -float(pos_ned_m[2])
     return (round(lat * 1e7), round(lon * 1e7), round((p.home_alt_amsl_m + rel_m) * 1000),
             round(rel_m * 1000))

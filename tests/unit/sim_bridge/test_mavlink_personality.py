@@ -255,11 +255,16 @@ def test_px4_ignores_request_data_stream_and_honours_message_interval():
     assert _ack(_cmd(ap, 511, 0, 100000)).result == mavlink.MAV_RESULT_FAILED  # HEARTBEAT
 
 
-def test_global_position_is_home_plus_local_offset():
-    ap = _make("px4")
-    lat, lon, alt_mm, rel_mm = telemetry.global_position(ap, np.array([111.32, 0.0, -2.0]))
-    assert lat - round(47.397742e7) == pytest.approx(10000, abs=5)  # 111.32 m north = 0.001 deg
-    assert lon == round(8.545594e7) and rel_mm == 2000 and alt_mm == 490000
+@pytest.mark.parametrize("kind, metres_per_mdeg", [("px4", 111.195), ("ardupilot", 111.319)])
+def test_global_position_is_home_plus_local_offset(kind, metres_per_mdeg):
+    # 0.001 deg of latitude on each firmware's sphere: PX4 6 371 000 m, ArduPilot 6 378 100 m
+    ap = _make(kind)
+    home = (ap.params.home_lat_deg, ap.params.home_lon_deg, ap.params.home_alt_amsl_m)
+    lat, lon, alt_mm, rel_mm = telemetry.global_position(
+        ap, np.array([metres_per_mdeg, 0.0, -2.0]))
+    assert lat - round(home[0] * 1e7) == pytest.approx(10000, abs=1)
+    assert lon == round(home[1] * 1e7) and rel_mm == 2000
+    assert alt_mm == round((home[2] + 2.0) * 1000)
 
 
 def test_pilot_throttle_up_takes_off_and_sticks_fly_in_alt_hold():
