@@ -27,7 +27,10 @@ from companion.angles import wrap_angle_rad
 from companion.autopilot import Autopilot
 from companion.config.mission import ControlParams, RateParams
 from companion.flightlog import CsvFlightLog, FlightLog
+from companion.gcs import GcsReporter
 from companion.link import events as ev
+from companion.mission.geo import GeoAnchor, projection_for
+from companion.mission.waypoints import WaypointParams, WaypointTracker
 from companion.perception import (
     ObstacleScan,
     Perception,
@@ -73,6 +76,7 @@ EXIT_CODES: dict[str, int] = {
     "disarmed": 9,
     "landed": 10,
     "planner_hung": 11,
+    "mission_rejected": 2,
 }
 
 # A planner step still running after this many planner_step_max_s is hung: the watchdog is
@@ -85,6 +89,8 @@ def exit_code(reason: str | None) -> int:
     return EXIT_CODES.get(reason or "error", 1)
 
 
+# states in which we fly the mission: a waypoint reached here counts
+_FLYING_STATES = frozenset({State.FLYING, State.GUARD, State.BRAKING, State.HOLDING})
 _HOLD_MODES = frozenset({"AUTO.LOITER", "LOITER", "BRAKE", "POSHOLD"})
 _LAND_MODES = frozenset({"AUTO.LAND", "LAND"})
 _TAKEOFF_MODES = frozenset({"AUTO.TAKEOFF"})
@@ -178,7 +184,10 @@ class Daemon:
         clock: Callable[[], float] = time.monotonic,
         on_status: Callable[[str], None] | None = None,
         goal_relative: bool = False,
+        mission: WaypointTracker | None = None,
     ) -> None:
+        """goal_ned_m (with goal_relative: north/east from the start) is the one-waypoint
+        mission; ``mission`` (a WaypointTracker) replaces it."""
         self.link = link
         self._make_autopilot = make_autopilot
         self.autopilot: Autopilot | None = None
@@ -192,9 +201,17 @@ class Daemon:
         self.clock = clock
         self.on_status = on_status
         self.state = VehicleStateTracker()
-        self._goal_input = None if goal_ned_m is None else np.asarray(goal_ned_m, dtype=float)
-        self._goal_relative = goal_relative
-        self.goal_ned_m: np.ndarray | None = None if goal_relative else self._goal_input
+        if mission is None and goal_ned_m is not None:
+            g = np.asarray(goal_ned_m, dtype=float)
+            mission = WaypointTracker(
+                (WaypointParams(north_m=float(g[0]), east_m=float(g[1]), alt_m=-float(g[2]),
+                                relative=goal_relative),),
+                supervisor.params.arrive_radius_m,
+                return_home=supervisor.params.on_arrival == "return")
+        self.mission = mission
+        self.gcs = GcsReporter(link, params.rates.gcs_hz)
+        self._mission_error: str | None = None
+        self._waypoint_times_s: list[float] = []
         self.home_ned_m: np.ndarray | None = None
         self._perception_lock = threading.Lock()
         self._assembler = ScanAssembler(params.control.scan_assembly_window_s)
@@ -236,6 +253,11 @@ class Daemon:
         # left in it, for the planner's prediction and for brakes that take its integral out
         self._observer: LoopObserver | None = None
 
+    @property
+    def goal_ned_m(self) -> np.ndarray | None:
+        """(3,) the current waypoint in local NED, None until it is placed."""
+        return None if self.mission is None else self.mission.goal_ned_m
+
     # ---------------------------------------------------------------- events
     def _count(self, key: str) -> None:
         self.counters[key] = self.counters.get(key, 0) + 1
@@ -258,7 +280,41 @@ class Daemon:
             level = logging.INFO if event.result == 0 else logging.WARNING
             log.log(level, "command ack command=%s result=%s", event.command_name,
                     event.result_name)
+            if event.result not in (0, 5):  # neither ACCEPTED nor IN_PROGRESS: refused
+                self.gcs.refused(event.command_name, event.result_name)
+        elif isinstance(event, ev.HomePosition):
+            self._on_home(event)
         self.state.update(event)
+
+    def _on_home(self, home: ev.HomePosition) -> None:
+        """HOME_POSITION places the lat/lon waypoints (the first one that carries lat/lon)."""
+        m = self.mission
+        if m is None or not m.needs_anchor or m.anchor is not None or home.lat_deg is None:
+            return
+        kind = getattr(self.link, "autopilot_kind", None)
+        anchor = GeoAnchor(home.lat_deg, home.lon_deg, tuple(float(v) for v in home.pos_ned_m),
+                           projection_for(kind))
+        m.set_anchor(anchor)
+        placed = [None if p is None else np.round(p, 2).tolist() for p in m.resolved_ned_m()]
+        log.warning("mission placed from HOME_POSITION lat_deg=%.7f lon_deg=%.7f "
+                    "projection=%s waypoints_ned_m=%s", home.lat_deg, home.lon_deg,
+                    anchor.projection, placed)
+        self._check_fence()
+        if self.flightlog is not None:
+            self.flightlog.write("mission", home.time_s, anchor_lat_deg=home.lat_deg,
+                                 anchor_lon_deg=home.lon_deg, anchor_ned_m=home.pos_ned_m,
+                                 projection=anchor.projection, waypoints_ned_m=placed)
+
+    def _check_fence(self) -> None:
+        """Once the start and every waypoint are known: refuse a waypoint beyond the fence."""
+        m = self.mission
+        if m is None or self.home_ned_m is None or not m.ready or self._mission_error:
+            return
+        self._mission_error = m.outside_fence(self.home_ned_m,
+                                              self.supervisor.limits.geofence_radius_m)
+        if self._mission_error is not None:
+            log.error("mission rejected: %s", self._mission_error)
+            self.gcs.text(self._mission_error, 2)
 
     def _on_odometry(self, odom: ev.Odometry) -> None:
         self.state.update(odom)
@@ -268,17 +324,20 @@ class Daemon:
         pos = np.asarray(odom.pos_ned_m)
         if self.home_ned_m is None:
             self.home_ned_m = pos.copy()
-            if self._goal_relative and self._goal_input is not None:
-                # goal north/east relative to the start, altitude absolute (down = -alt)
-                self.goal_ned_m = np.array(
-                    [pos[0] + self._goal_input[0], pos[1] + self._goal_input[1],
-                     self._goal_input[2]]
-                )
+            if self.mission is not None:
+                # relative waypoints: north/east from the start, altitude absolute (down = -alt)
+                self.mission.set_start(pos)
+                self._check_fence()
             log.info("home set pos_ned_m=%s goal_ned_m=%s", np.round(pos, 2).tolist(),
                      None if self.goal_ned_m is None else np.round(self.goal_ned_m, 2).tolist())
             if self.flightlog is not None:
                 self.flightlog.write("goal", odom.time_s, home_ned_m=pos,
                                      goal_ned_m=self.goal_ned_m)
+                if self.mission is not None:
+                    self.flightlog.write(
+                        "waypoint", odom.time_s, index=self.mission.index + 1,
+                        total=self.mission.total, event="start", goal_ned_m=self.goal_ned_m,
+                        waypoints_ned_m=self.mission.resolved_ned_m())
         if self._flying_since_s is not None and self._flight_end_s is None:
             if self._last_path_pos is not None:
                 self._path_length_m += float(np.linalg.norm(pos - self._last_path_pos))
@@ -466,6 +525,10 @@ class Daemon:
             autopilot_home_ned_m=(None if self.autopilot is None or self.autopilot.home is None
                                   else self.autopilot.home.pos_ned_m),
             goal_ned_m=self.goal_ned_m,
+            goal_final=self.mission is None or self.mission.is_final,
+            arrive_radius_m=None if self.mission is None else self.mission.radius_m,
+            mission_ready=self.mission is not None and self.mission.ready,
+            mission_error=self._mission_error,
             plan_vel_ned_m_s=plan_vel,
             planner_fault=self._planner_fault,
             clearance_m=clearance,
@@ -521,6 +584,7 @@ class Daemon:
         self._ensure_autopilot()
         if self.autopilot is not None:
             self.autopilot.tick(now_s)
+        self._advance_waypoint(now_s)
         self._service_planner(now_s, want_plan=self.supervisor.state not in TERMINAL)
         obs = self.observe(now_s)
         decision = self.supervisor.step(obs)
@@ -529,12 +593,51 @@ class Daemon:
         if not self.planner_hung:
             self.notifier.watchdog(now_s)
         self._status_line(decision, obs, now_s)
+        self._tell_gcs(decision, obs, now_s)
         return decision
+
+    def _wp(self) -> tuple[int, int] | None:
+        """(current waypoint number, 1-based, total) or None without a mission."""
+        return None if self.mission is None else (self.mission.index + 1, self.mission.total)
+
+    def _advance_waypoint(self, now_s: float) -> None:
+        """Next waypoint once within the current one's acceptance radius (while we fly)."""
+        m, odom = self.mission, self.state.odometry
+        if m is None or odom is None or self.supervisor.state not in _FLYING_STATES:
+            return
+        reached = m.index + 1
+        if not m.advance(odom.pos_ned_m):
+            return
+        self._waypoint_times_s.append(now_s)
+        dist = m.distance_m(odom.pos_ned_m)
+        log.warning("waypoint reached index=%d total=%d next_ned_m=%s next_dist_m=%.1f",
+                    reached, m.total, np.round(m.goal_ned_m, 2).tolist(), dist)
+        self.gcs.waypoint_reached(reached, m.total, dist, m.is_return_leg)
+        # the geodesic goal term's map and the warm start pointed at the old waypoint
+        self._next_plan_s = -math.inf
+        if self.flightlog is not None:
+            self.flightlog.write("waypoint", now_s, index=m.index + 1, total=m.total,
+                                 event="return" if m.is_return_leg else "next",
+                                 reached=reached, goal_ned_m=m.goal_ned_m,
+                                 pos_ned_m=odom.pos_ned_m)
+
+    def _tell_gcs(self, d: Decision, obs: Observation, now_s: float) -> None:
+        """MAV_STATE, the waiting-mission notice and NAMED_VALUE_FLOAT (companion.gcs)."""
+        waiting = None
+        if self.mission is not None and d.state is State.WAIT_DATA:
+            waiting = self.mission.waiting_for()
+        self.gcs.waiting(now_s, waiting)
+        dist = math.inf if self.mission is None else self.mission.distance_m(obs.pos_ned_m)
+        clearance = obs.clearance_m - self.params.vehicle_radius_m
+        values = {"scp_hz": self.planner_hz(now_s), "scp_clr_m": clearance, "scp_wp_m": dist}
+        if self.mission is not None:
+            values["scp_wp"] = float(self.mission.index + 1)
+        self.gcs.tick(now_s, d.state, values)
 
     def _act(self, d: Decision, obs: Observation, now_s: float) -> None:
         if d.transition is not None:
-            text = f"SCP {d.transition.to_state.value} {d.transition.reason.split()[0][7:]}"
-            self.link.send_statustext(text)
+            dist = math.inf if self.mission is None else self.mission.distance_m(obs.pos_ned_m)
+            self.gcs.transition(d.transition, self._wp(), dist)
             self.notifier.status(d.transition.text())
             if self.flightlog is not None:
                 self.flightlog.write("state", now_s, from_state=d.transition.from_state.value,
@@ -602,7 +705,9 @@ class Daemon:
                 else float(np.linalg.norm(obs.goal_ned_m - obs.pos_ned_m)))
         speed = (math.nan if self.state.odometry is None
                  else float(np.linalg.norm(self.state.odometry.vel_ned_m_s)))
-        text = (f"state={d.state.value} goal_dist_m={dist:.1f} speed_m_s={speed:.2f} "
+        wp = self._wp()
+        text = (f"state={d.state.value} wp={'-' if wp is None else f'{wp[0]}/{wp[1]}'} "
+                f"goal_dist_m={dist:.1f} speed_m_s={speed:.2f} "
                 f"planner_hz={self.planner_hz(now_s):.1f} mode={self.state.mode_name}")
         if self.on_status is not None:
             self.on_status(text)
@@ -673,12 +778,13 @@ class Daemon:
         if ap is None or state is State.PILOT or not self.link.connected:
             log.warning("exit without release reason=%s state=%s", reason, state.value)
             return
-        self.link.send_statustext(f"SCP exit {reason}")
+        self.gcs.text(f"exit {reason}")
         if not ap.is_offboard():
             log.warning("exit reason=%s mode=%s (not ours, nothing to release)", reason,
                         self.state.mode_name)
             return
-        land = reason == "reached" and self.supervisor.params.on_arrival == "land"
+        # "return" ends above the start: land there, as the firmwares' RTL does by default
+        land = reason == "reached" and self.supervisor.params.on_arrival in ("land", "return")
         log.warning("exit release reason=%s land=%s", reason, land)
         ap.send_velocity(np.zeros(3), None)
         pending = ap.request_land() if land else ap.release()
@@ -740,6 +846,9 @@ class Daemon:
             "setpoint_gap_max_ms": round(1e3 * self._setpoint_gap_max_s, 1),
             "cpu_s": round(cpu_end - self._cpu_start_s, 3),  # the whole run, every thread
             "cpu_share": round(cpu_flying, 4) if cpu_flying is not None else None,
+            "waypoints_reached": (0 if self.mission is None else
+                                  len(self._waypoint_times_s) + int(reason == "reached")),
+            "waypoints_total": 0 if self.mission is None else self.mission.total,
             "rejected": self.rejected_counts(),
             "before_autopilot": int(getattr(self.link, "counters", {}).get("before_autopilot", 0)),
         }

@@ -25,13 +25,19 @@ autopilot:
   ardupilot_brake_s: 1.0
   ardupilot_require_ekf: true     # do not try to arm before the EKF has an absolute position
 
-goal:
-  # Relative goal: 40 m north and 5 m east of where the mission starts, 2.5 m above home.
-  # An absolute local-NED goal is a list instead:  goal: [40.0, 5.0, -2.5]  (down = -alt).
-  north_m: 40.0
-  east_m: 5.0
-  alt_m: 2.5
-  relative: true
+mission:
+  # Waypoints in order. Each is local (north_m / east_m in metres from where the mission
+  # starts; add `relative: false` for the autopilot's local NED frame, or write the list
+  # form [north_m, east_m, down_m]) or global (lat_deg / lon_deg, WGS-84 degrees, as
+  # QGroundControl shows them). alt_m is above home in both cases. Lat/lon waypoints are
+  # placed when the autopilot's HOME_POSITION arrives (the daemon waits for it before it
+  # engages) and are refused then if they lie beyond supervisor.limits.geofence_radius_m.
+  # A single `goal:` section (north_m, east_m, alt_m) is the one-waypoint mission.
+  acceptance_radius_m: 1.0        # default of every waypoint (null: supervisor.arrive_radius_m)
+  waypoints:
+    - {north_m: 15.0, east_m: 0.0, alt_m: 2.5}
+    - {lat_deg: 47.3982, lon_deg: 8.5457, alt_m: 2.5, acceptance_radius_m: 1.5}
+    - {north_m: 40.0, east_m: 5.0, alt_m: 2.5}
 
 supervisor:
   # false: take off yourself, switch to OFFBOARD/GUIDED on the RC, and we engage only then
@@ -45,7 +51,8 @@ supervisor:
   scan_timeout_s: 0.6             # ... stale LiDAR: the same ...
   hold_after_stale_s: 2.0         # ... and still stale after this: ask the autopilot to hold
   arrive_radius_m: 1.0
-  on_arrival: hold                # hold | land
+  on_arrival: hold                # at the last waypoint: hold | land | return (fly back to
+                                  # above the start with avoidance, then land, like RTL)
   reengage_after_pilot: false     # never take control back from the pilot
   reengage_after_link_loss: false
   limits:

@@ -1,6 +1,7 @@
 """`scp-companion`: run the daemon, check a mission file, plot a flight log.
 
-Exit codes of ``run``: 0 goal reached; 1 internal error; 2 bad flags or config;
+Exit codes of ``run``: 0 goal (the last waypoint) reached; 1 internal error; 2 bad flags or
+config (or a waypoint the daemon refused at start, e.g. beyond the geofence);
 3 --timeout-s elapsed; 4 the pilot took over; 5 link lost (not re-engaged);
 6 geofence; 7 the autopilot could not be armed, taken off or engaged; 8 SIGINT/SIGTERM;
 9 the vehicle disarmed while we flew (crash, kill switch); 10 it landed under us.
@@ -46,7 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
                          description=__doc__.split("\n\n", 1)[1])
     run.add_argument("--config", required=True, help="mission YAML")
     run.add_argument("--connect", help="MAVLink URL, overrides connection.url")
-    run.add_argument("--goal", type=str, help="NORTH,EAST,ALT (m), overrides the mission goal")
+    run.add_argument("--goal", type=str, action="append",
+                     help="NORTH,EAST,ALT (m, local NED) or latlon:LAT,LON,ALT (degrees, m "
+                     "above home); repeat for waypoints in order; replaces the file's goal "
+                     "and mission.waypoints")
     run.add_argument("--log-dir", help="directory for the flight log (logging.format)")
     run.add_argument("--summary-json", help="also write the one-line summary to this file")
     run.add_argument("--timeout-s", type=float, help="give up after this many seconds")

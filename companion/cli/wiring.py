@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 
 from companion.autopilot import AutopilotParams, make_autopilot
-from companion.config.mission import GoalConfig, LoggingParams, load_mission
+from companion.config.mission import LoggingParams, load_mission, waypoint_from_cli
 from companion.daemon import Daemon, DaemonParams
 from companion.errors import ConfigError
 from companion.flightlog import CsvFlightLog, FlightLog
 from companion.link.mavlink_link import MavlinkLink
 from companion.link.params import LinkParams
+from companion.mission.waypoints import WaypointParams, WaypointTracker
 from companion.perception import Perception, PerceptionParams
 from companion.planner import PlannerConfig, make_planner
 from companion.supervisor import Supervisor, SupervisorParams, SystemdNotifier
@@ -61,9 +62,12 @@ def build_daemon(
     seed: int = 0,
     resolved_config: dict | None = None,
     on_status=None,
+    waypoints: tuple[WaypointParams, ...] | None = None,
+    acceptance_radius_m: float | None = None,
 ) -> Run:
     """All parts wired; nothing is opened yet (``Run.open``). No flight log without
-    logging_params."""
+    logging_params. waypoints (acceptance_radius_m their default, else the supervisor's
+    arrive_radius_m) replace goal_ned_m."""
     link = MavlinkLink(link_params)
     notifier = SystemdNotifier()
     flightlog = None
@@ -82,8 +86,14 @@ def build_daemon(
             )
         flightlog.write("start", start_s, monotonic_s=start_s, goal_ned_m=goal_ned_m,
                         goal_relative=goal_relative,
+                        waypoints=[wp.describe() for wp in waypoints or ()],
                         config=resolved_config or {})
         log.info("flight log path=%s", flightlog.path)
+    mission = None
+    if waypoints:
+        mission = WaypointTracker(
+            waypoints, acceptance_radius_m or supervisor_params.arrive_radius_m,
+            return_home=supervisor_params.on_arrival == "return")
     daemon = Daemon(
         link,
         lambda kind: make_autopilot(link, kind, autopilot_params),
@@ -96,6 +106,7 @@ def build_daemon(
         notifier=notifier,
         on_status=on_status,
         goal_relative=goal_relative,
+        mission=mission,
     )
     return Run(daemon, link, flightlog, notifier)
 
@@ -103,23 +114,27 @@ def build_daemon(
 def build_run(
     config_path: str,
     connect: str | None = None,
-    goal: str | None = None,
+    goal: str | list[str] | None = None,
     log_dir: str | None = None,
     on_status=None,
 ) -> Run:
-    """A Run from a mission YAML plus the command line's overrides; ConfigError if invalid."""
+    """A Run from a mission YAML plus the command line's overrides (goal: one or more --goal,
+    which replace the file's goal and waypoints); ConfigError if invalid."""
+    goals = [goal] if isinstance(goal, str) else goal
     mission = load_mission(config_path).with_overrides(
         connect=connect,
-        goal=GoalConfig.from_cli(goal) if goal is not None else None,
+        waypoints=tuple(waypoint_from_cli(g) for g in goals) if goals else None,
         log_dir=log_dir,
     )
-    if mission.goal is None:
-        raise ConfigError(f"{config_path}: no goal: add a goal section or pass --goal N,E,ALT")
+    waypoints = mission.waypoints()
+    if not waypoints:
+        raise ConfigError(f"{config_path}: no goal: add a goal or mission.waypoints section, or "
+                          f"pass --goal N,E,ALT")
     logging.getLogger("companion").setLevel(mission.logging.level)
-    g = mission.goal
-    log.info("mission source=%s url=%s goal=%s,%s,%s relative=%s planner=%s", mission.source,
-             mission.connection.url, g.north_m, g.east_m, g.alt_m, g.relative,
-             mission.planner.kind)
+    log.info("mission source=%s url=%s waypoints=%s on_arrival=%s planner=%s", mission.source,
+             mission.connection.url, "; ".join(wp.describe() for wp in waypoints),
+             mission.supervisor.on_arrival, mission.planner.kind)
+    first = waypoints[0]
     return build_daemon(
         mission.connection,
         mission.autopilot,
@@ -128,9 +143,11 @@ def build_run(
         mission.supervisor,
         DaemonParams(rates=mission.rates, control=mission.control,
                      vehicle_radius_m=mission.planner.cost.vehicle_radius_m),
-        np.array([g.north_m, g.east_m, -g.alt_m]),
-        goal_relative=g.relative,
+        None if first.is_global else np.array([first.north_m, first.east_m, -first.alt_m]),
+        goal_relative=first.relative is not False,
         logging_params=mission.logging,
         resolved_config=mission.to_dict(),
         on_status=on_status,
+        waypoints=waypoints,
+        acceptance_radius_m=mission.acceptance_radius_m,
     )

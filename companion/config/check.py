@@ -23,6 +23,13 @@ def check_config_main(path: str) -> int:
         return EXIT_CONFIG_ERROR
     print(f"# {path}: OK (resolved, defaults filled in)")
     print(yaml.safe_dump(mission.to_dict(), sort_keys=False, default_flow_style=False), end="")
-    if mission.goal is None:
-        print("# note: no goal in the file; `run` needs --goal NORTH,EAST,ALT")
+    waypoints = mission.waypoints()
+    if not waypoints:
+        print("# note: no goal or mission.waypoints in the file; `run` needs --goal N,E,ALT")
+    else:
+        latlon = sum(wp.is_global for wp in waypoints)
+        placed = (f", {latlon} in lat/lon (placed from HOME_POSITION at run time and checked "
+                  "against the geofence then)" if latlon else "")
+        print(f"# mission: {len(waypoints)} waypoint(s){placed}; at the last: "
+              f"{mission.supervisor.on_arrival}")
     return EXIT_OK

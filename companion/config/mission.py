@@ -4,6 +4,8 @@
     autopilot:   AutopilotParams   command retries, ArduPilot hold mode (companion.autopilot)
     goal:        [north_m, east_m, down_m] in local NED, or
                  {north_m, east_m, alt_m} relative to where the mission starts
+    mission:     MissionParams     waypoints in order (local or lat/lon), acceptance radius
+                                   (companion.mission); goal is the one-waypoint mission
     supervisor:  SupervisorParams  arming/takeoff policy, arrival, stale-data timeouts, with
       limits:    LimitParams       speed/altitude clamps, geofence, clearance guard
     planner:     PlannerConfig     kind and parameters (companion.planner)
@@ -12,8 +14,11 @@
     control:     ControlParams     the loop's own tuning: heading, clearance-guard window, exit
     logging:     LoggingParams     flight log directory, format and throttling, log level
 
-Every section is optional (defaults apply) except that a flight needs a goal, from the file
-or from ``--goal``. Errors are one ConfigError: "FILE: key.path: what is allowed".
+Every section is optional (defaults apply) except that a flight needs a goal or waypoints,
+from the file or from ``--goal``; ``goal`` and ``mission.waypoints`` exclude each other.
+Waypoints are checked against the supervisor's altitude limits and geofence here (lat/lon
+ones again at run time, once HOME_POSITION places them). Errors are one ConfigError:
+"FILE: key.path: what is allowed".
 """
 
 from __future__ import annotations
@@ -32,12 +37,13 @@ from companion.config.fields import bounded, check_fields, documented
 from companion.config.loader import build
 from companion.errors import ConfigError
 from companion.link.params import LinkParams
+from companion.mission.waypoints import MissionParams, WaypointParams
 from companion.perception import PerceptionParams
 from companion.planner import PlannerConfig
 from companion.supervisor.machine import SupervisorParams
 
-SECTIONS = ("connection", "autopilot", "goal", "supervisor", "planner", "perception", "rates",
-            "control", "logging")
+SECTIONS = ("connection", "autopilot", "goal", "mission", "supervisor", "planner", "perception",
+            "rates", "control", "logging")
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,11 @@ class GoalConfig:
             east += float(start_ned_m[1])
         return np.array([north, east, -self.alt_m])
 
+    def as_waypoint(self) -> WaypointParams:
+        """The goal as the one waypoint of a mission."""
+        return WaypointParams(north_m=self.north_m, east_m=self.east_m, alt_m=self.alt_m,
+                              relative=self.relative)
+
     @classmethod
     def from_cli(cls, text: str) -> GoalConfig:
         """--goal NORTH,EAST,ALT (local NED north/east, altitude up); ConfigError if bad."""
@@ -78,6 +89,25 @@ class GoalConfig:
             raise ConfigError(f"--goal: {exc}") from None
 
 
+def waypoint_from_cli(text: str) -> WaypointParams:
+    """One --goal: NORTH,EAST,ALT (local NED, as before) or latlon:LAT,LON,ALT (degrees,
+    altitude above home); ConfigError if bad."""
+    if not text.startswith("latlon:"):
+        return GoalConfig.from_cli(text).as_waypoint()
+    parts = text[len("latlon:"):].split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--goal latlon: must be latlon:LAT,LON,ALT (three numbers), "
+                          f"got {text!r}")
+    try:
+        return WaypointParams(lat_deg=values[0], lon_deg=values[1], alt_m=values[2])
+    except ValueError as exc:
+        raise ConfigError(f"--goal {text}: {exc}") from None
+
+
 @dataclass(frozen=True)
 class RateParams:
     """How often things run in the daemon's loop."""
@@ -87,6 +117,10 @@ class RateParams:
         20.0, lo=5.0, hi=100.0, doc="velocity setpoints per second (PX4 needs > 2)"
     )
     status_hz: float = bounded(1.0, lo=0.0, hi=1.0, doc="status lines per second (0 = off)")
+    gcs_hz: float = bounded(
+        1.0, lo=0.0, hi=2.0,
+        doc="NAMED_VALUE_FLOAT (scp_hz, scp_clr_m, scp_wp_m, scp_wp) per second (0 = off)",
+    )
     planner_step_max_s: float = bounded(
         0.5, lo=0.01, hi=5.0, lo_open=False, doc="a planner step longer than this is an overrun"
     )
@@ -161,6 +195,7 @@ class MissionConfig:
     connection: LinkParams = dataclasses.field(default_factory=LinkParams)
     autopilot: AutopilotParams = dataclasses.field(default_factory=AutopilotParams)
     goal: GoalConfig | None = None
+    mission: MissionParams = dataclasses.field(default_factory=MissionParams)
     supervisor: SupervisorParams = dataclasses.field(default_factory=SupervisorParams)
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     perception: PerceptionParams = dataclasses.field(default_factory=PerceptionParams)
@@ -174,8 +209,10 @@ class MissionConfig:
         connect: str | None = None,
         goal: GoalConfig | None = None,
         log_dir: str | None = None,
+        waypoints: tuple[WaypointParams, ...] | None = None,
     ) -> MissionConfig:
-        """A copy with the CLI's --connect / --goal / --log-dir applied (ConfigError if bad)."""
+        """A copy with the CLI's --connect / --goal / --log-dir applied (ConfigError if bad);
+        waypoints (repeated --goal) replace both the file's goal and its waypoints."""
         changes: dict[str, Any] = {}
         try:
             if connect is not None:
@@ -186,7 +223,25 @@ class MissionConfig:
             raise ConfigError(f"command line: {exc}") from None
         if goal is not None:
             changes["goal"] = goal
-        return dataclasses.replace(self, **changes)
+            changes["mission"] = dataclasses.replace(self.mission, waypoints=())
+        if waypoints is not None:
+            changes["goal"] = None
+            changes["mission"] = dataclasses.replace(self.mission, waypoints=tuple(waypoints))
+        out = dataclasses.replace(self, **changes)
+        if goal is not None or waypoints is not None:
+            check_waypoints(out, "command line --goal")
+        return out
+
+    def waypoints(self) -> tuple[WaypointParams, ...]:
+        """The waypoints to fly: mission.waypoints, or the goal as one, or none."""
+        if self.mission.waypoints:
+            return self.mission.waypoints
+        return () if self.goal is None else (self.goal.as_waypoint(),)
+
+    @property
+    def acceptance_radius_m(self) -> float:
+        """The default acceptance radius: mission.acceptance_radius_m or the supervisor's."""
+        return self.mission.acceptance_radius_m or self.supervisor.arrive_radius_m
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict of every resolved value (for logging and check-config)."""
@@ -225,6 +280,68 @@ def _goal(data: Any, file: str) -> GoalConfig | None:
                       f"{{north_m, east_m, alt_m}}, got {data!r}")
 
 
+def _waypoint(item: Any, file: str, key: str) -> WaypointParams:
+    if isinstance(item, list):
+        if len(item) != 3 or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in item
+        ):
+            raise ConfigError(f"{file}: {key}: a list waypoint must be [north_m, east_m, "
+                              f"down_m] (local NED, three numbers), got {item!r}")
+        try:
+            return WaypointParams(north_m=float(item[0]), east_m=float(item[1]),
+                                  alt_m=-float(item[2]), relative=False)
+        except ValueError as exc:
+            raise ConfigError(f"{file}: {key}: {exc} (down_m = -alt_m)") from None
+    if isinstance(item, dict):
+        return build(WaypointParams, item, file, key)
+    raise ConfigError(f"{file}: {key}: must be {{north_m, east_m, alt_m}}, "
+                      f"{{lat_deg, lon_deg, alt_m}} or [north_m, east_m, down_m], got {item!r}")
+
+
+def _mission(data: Any, file: str) -> MissionParams:
+    if data is None:
+        return MissionParams()
+    if not isinstance(data, dict):
+        raise ConfigError(f"{file}: mission: must be a mapping of keys, got {data!r}")
+    rest = {k: v for k, v in data.items() if k != "waypoints"}
+    base = build(MissionParams, rest, file, "mission")
+    if "waypoints" not in data:
+        return base
+    items = data["waypoints"]
+    if not isinstance(items, list):
+        raise ConfigError(f"{file}: mission.waypoints: must be a list of waypoints, "
+                          f"got {items!r}")
+    if not items:
+        raise ConfigError(f"{file}: mission.waypoints: empty: give at least one waypoint "
+                          f"(or leave the key out and use goal)")
+    wps = tuple(_waypoint(it, file, f"mission.waypoints[{i}]") for i, it in enumerate(items))
+    return dataclasses.replace(base, waypoints=wps)
+
+
+def check_waypoints(mission: MissionConfig, file: str) -> None:
+    """One ConfigError for the first waypoint outside the supervisor's altitude limits or
+    (local ones) its geofence around the start. Relative waypoints are measured from the
+    start, absolute local ones from the local origin (home, where the mission normally
+    starts); lat/lon ones are checked by the daemon once HOME_POSITION places them."""
+    if mission.goal is not None and mission.mission.waypoints:
+        raise ConfigError(f"{file}: goal: give goal or mission.waypoints, not both "
+                          f"(goal is the one-waypoint mission)")
+    lim = mission.supervisor.limits
+    for i, wp in enumerate(mission.waypoints()):
+        key = f"mission.waypoints[{i}]" if mission.mission.waypoints else "goal"
+        if not lim.alt_min_m <= wp.alt_m <= lim.alt_max_m:
+            raise ConfigError(
+                f"{file}: {key}.alt_m: {wp.alt_m:g} m is outside supervisor.limits "
+                f"[alt_min_m, alt_max_m] = [{lim.alt_min_m:g}, {lim.alt_max_m:g}]")
+        if not wp.is_global:
+            off = math.hypot(wp.north_m, wp.east_m)
+            if off > lim.geofence_radius_m:
+                where = "the start" if wp.relative is not False else "home (the local origin)"
+                raise ConfigError(
+                    f"{file}: {key}: {off:.1f} m from {where} is outside the geofence "
+                    f"(supervisor.limits.geofence_radius_m = {lim.geofence_radius_m:g})")
+
+
 def mission_from_dict(data: Any, file: str = "<mission>") -> MissionConfig:
     """MissionConfig from a parsed YAML document; ConfigError naming file and key."""
     if data is None:
@@ -238,10 +355,11 @@ def mission_from_dict(data: Any, file: str = "<mission>") -> MissionConfig:
         planner = PlannerConfig.from_dict(data.get("planner") or {}, prefix="planner")
     except ValueError as exc:
         raise ConfigError(f"{file}: {exc}") from None
-    return MissionConfig(
+    mission = MissionConfig(
         connection=build(LinkParams, data.get("connection"), file, "connection"),
         autopilot=build(AutopilotParams, data.get("autopilot"), file, "autopilot"),
         goal=_goal(data.get("goal"), file),
+        mission=_mission(data.get("mission"), file),
         supervisor=build(SupervisorParams, data.get("supervisor"), file, "supervisor"),
         planner=planner,
         perception=build(PerceptionParams, data.get("perception"), file, "perception"),
@@ -250,6 +368,8 @@ def mission_from_dict(data: Any, file: str = "<mission>") -> MissionConfig:
         logging=build(LoggingParams, data.get("logging"), file, "logging"),
         source=file,
     )
+    check_waypoints(mission, file)
+    return mission
 
 
 def load_mission(path: str | Path) -> MissionConfig:

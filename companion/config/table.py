@@ -120,7 +120,12 @@ def _rows(cls: type, prefix: str) -> list[tuple[str, str, str, str, str]]:
             doc = comments.get(f.name) or _docstring_sentence(cls, f.name)
             if limits.startswith("one of"):
                 kind, limits = limits, ""
-        rows.append((key, kind, f"`{shown}`", limits, doc))
+        args = typing.get_args(hints[f.name])
+        items = typing.get_origin(hints[f.name]) is tuple and args and \
+            dataclasses.is_dataclass(args[0])
+        rows.append((key, kind, f"`{shown}`", "1 or more items" if items else limits, doc))
+        if items:
+            rows.extend(_rows(args[0], f"{key}[]"))  # the fields of each list item
     return rows
 
 

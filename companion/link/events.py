@@ -137,17 +137,26 @@ class EkfStatus:
 
 @dataclass(frozen=True)
 class HomePosition:
-    """HOME_POSITION: home altitude above mean sea level and home in local NED."""
+    """HOME_POSITION: home altitude above mean sea level, home in local NED, and its
+    latitude / longitude in degrees (None when not given)."""
 
     time_s: float
     alt_amsl_m: float
     pos_ned_m: np.ndarray
+    lat_deg: float | None = None
+    lon_deg: float | None = None
 
     def __post_init__(self) -> None:
         _check_time(self.time_s)
         if not math.isfinite(self.alt_amsl_m) or abs(self.alt_amsl_m) > 20000.0:
             raise ValueError(f"alt_amsl_m must be finite within +-20000, got {self.alt_amsl_m}")
         object.__setattr__(self, "pos_ned_m", _vector3("pos_ned_m", self.pos_ned_m, POS_LIMIT_M))
+        if self.lat_deg is not None and not (math.isfinite(self.lat_deg)
+                                             and -90.0 <= self.lat_deg <= 90.0):
+            raise ValueError(f"lat_deg must be in [-90, 90], got {self.lat_deg}")
+        if self.lon_deg is not None and not (math.isfinite(self.lon_deg)
+                                             and -180.0 <= self.lon_deg <= 180.0):
+            raise ValueError(f"lon_deg must be in [-180, 180], got {self.lon_deg}")
 
 
 @dataclass(frozen=True)

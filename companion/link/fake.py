@@ -18,8 +18,9 @@ from companion.link.mavlink_link import TYPE_MASK_VELOCITY, TYPE_MASK_VELOCITY_Y
 
 @dataclass(frozen=True)
 class SentMessage:
-    """One message the code under test sent: kind is "command_long", "velocity_ned" or
-    "statustext"; fields hold the arguments (command, params, type_mask, vel_ned_m_s, ...)."""
+    """One message the code under test sent: kind is "command_long", "velocity_ned",
+    "statustext" or "named_value_float"; fields hold the arguments (command, params,
+    type_mask, vel_ned_m_s, ...)."""
 
     time_s: float
     kind: str
@@ -45,6 +46,7 @@ class FakeLink:
         self.on_command: Callable[[int, tuple[float, ...]], Sequence] | None = None
         self._queue: deque = deque()
         self.is_open = False
+        self.system_status = 3  # MAV_STATE_STANDBY, as MavlinkLink starts
 
     def open(self) -> None:
         self.is_open = True
@@ -104,6 +106,13 @@ class FakeLink:
     def send_statustext(self, text: str, severity: int = 6) -> bool:
         self.sent.append(SentMessage(self._clock(), "statustext",
                                      {"text": text[:50], "severity": severity}))
+        return True
+
+    def send_named_value_float(self, name: str, value: float) -> bool:
+        if len(name.encode("ascii", "replace")) > 10:
+            raise ValueError(f"NAMED_VALUE_FLOAT names hold 10 characters, got {name!r}")
+        self.sent.append(SentMessage(self._clock(), "named_value_float",
+                                     {"name": name, "value": float(value)}))
         return True
 
     def commands(self) -> list[SentMessage]:

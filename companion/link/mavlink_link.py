@@ -92,8 +92,9 @@ class MavlinkLink:
     """pymavlink connection with the companion's identity and the trusted-autopilot filter.
 
     Interface shared with ``FakeLink``: ``open()``, ``close()``, ``poll(timeout_s)``,
-    ``send_command_long``, ``send_velocity_ned``, ``send_statustext``, ``connected``,
-    ``autopilot_kind``, ``counters``.
+    ``send_command_long``, ``send_velocity_ned``, ``send_statustext``,
+    ``send_named_value_float``, ``connected``, ``autopilot_kind``, ``system_status`` (our
+    HEARTBEAT's MAV_STATE), ``counters``.
     """
 
     def __init__(self, params: LinkParams, clock: Callable[[], float] = time.monotonic) -> None:
@@ -106,6 +107,8 @@ class MavlinkLink:
         self.autopilot_sysid: int | None = params.autopilot_sysid
         self.autopilot_compid: int | None = params.autopilot_compid
         self.autopilot_kind: str | None = None
+        # our HEARTBEAT's MAV_STATE: the daemon sets it from the supervisor's state
+        self.system_status: int = mavlink.MAV_STATE_STANDBY
         self._identified = False
         self._connected = False
         self._last_heartbeat_s = -math.inf
@@ -265,7 +268,7 @@ class MavlinkLink:
                 mavlink.MAV_AUTOPILOT_INVALID,
                 0,
                 0,
-                mavlink.MAV_STATE_ACTIVE,
+                self.system_status,
             )
 
     def _poll_heartbeat(self, now: float) -> None:
@@ -524,7 +527,8 @@ class MavlinkLink:
     def _on_home_position(self, msg: object, now: float) -> ev.HomePosition:
         self._home_seen = True
         return ev.HomePosition(
-            time_s=now, alt_amsl_m=msg.altitude / 1e3, pos_ned_m=(msg.x, msg.y, msg.z)
+            time_s=now, alt_amsl_m=msg.altitude / 1e3, pos_ned_m=(msg.x, msg.y, msg.z),
+            lat_deg=msg.latitude / 1e7, lon_deg=msg.longitude / 1e7,
         )
 
     def _on_command_ack(self, msg: object, now: float) -> ev.CommandAck | None:
@@ -680,6 +684,14 @@ class MavlinkLink:
             0.0,
             0.0 if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
         )
+
+    def send_named_value_float(self, name: str, value: float) -> bool:
+        """NAMED_VALUE_FLOAT (broadcast, the ground station plots it); name at most 10 chars."""
+        data = name.encode("ascii", "replace")
+        if len(data) > 10:
+            raise ValueError(f"NAMED_VALUE_FLOAT names hold 10 characters, got {name!r}")
+        time_boot_ms = int((self._clock() - self._t0_s) * 1e3) & 0xFFFFFFFF
+        return self._send("named_value_float_send", time_boot_ms, data, float(value))
 
     def send_statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> bool:
         """STATUSTEXT to the ground station (truncated to the 50 bytes MAVLink carries)."""

@@ -17,7 +17,9 @@ is testable with hand-made observations.
     resume when healthy; GUARD too on stale data), any engaged state -> PILOT (mode taken
     away), LINK_LOST or DISARMED (the vehicle disarmed or landed under us: crash, kill
     switch); FLYING -> GEOFENCE.
-    Terminal states carry an exit reason. Once engaged, the supervisor never arms again.
+    WAIT_DATA also waits until every waypoint is placed (lat/lon ones need HOME_POSITION)
+    and fails (mission_rejected) if one cannot be flown. Terminal states carry an exit
+    reason. Once engaged, the supervisor never arms again.
 """
 
 from __future__ import annotations
@@ -161,7 +163,11 @@ class SupervisorParams:
     arrive_radius_m: float = bounded(
         0.5, lo=0.0, hi=100.0, lo_open=True, doc="goal reached within this distance"
     )
-    on_arrival: Literal["hold", "land"] = documented("hold", "at the goal: hold or land")
+    on_arrival: Literal["hold", "land", "return"] = documented(
+        "hold", "at the goal (the last waypoint): hold, land, or return: fly back with "
+        "avoidance to above the start at the last waypoint's altitude, then land (as PX4's "
+        "RTL with RTL_LAND_DELAY 0 and ArduCopter's with RTL_ALT_FINAL 0 do by default)"
+    )
     reengage_after_pilot: bool = documented(
         False, "take control back after the pilot left OFFBOARD / GUIDED (never by default)"
     )
@@ -190,7 +196,11 @@ class Observation:
     vel_ned_m_s: np.ndarray | None = None  # (3,) the vehicle's actual velocity (odometry)
     home_ned_m: np.ndarray | None = None  # (3,) where the mission started (geofence centre)
     autopilot_home_ned_m: np.ndarray | None = None  # (3,) HOME_POSITION: altitudes are above it
-    goal_ned_m: np.ndarray | None = None  # (3,)
+    goal_ned_m: np.ndarray | None = None  # (3,) the current waypoint
+    goal_final: bool = True  # the current waypoint is the last: reaching it ends the flight
+    arrive_radius_m: float | None = None  # its acceptance radius (None: arrive_radius_m)
+    mission_ready: bool = True  # every waypoint is placed (lat/lon ones need HOME_POSITION)
+    mission_error: str | None = None  # the mission cannot be flown (e.g. outside the fence)
     plan_vel_ned_m_s: np.ndarray | None = None  # (3,) the plan sampled now, None if none valid
     planner_fault: str | None = None  # "overrun" / "exception: ..." / "non-finite" / None
     clearance_m: float = math.inf  # raw scan: distance from the vehicle to the nearest hit
@@ -431,7 +441,10 @@ class Supervisor:
         return Setpoint.NONE
 
     def _s_wait_data(self, obs: Observation) -> Setpoint:
-        if not self._data_fresh(obs):
+        if obs.mission_error is not None:
+            self._fail(obs, State.FAILED, "mission_rejected", why=obs.mission_error)
+            return Setpoint.NONE
+        if not self._data_fresh(obs) or not obs.mission_ready:
             return Setpoint.NONE
         ctx = {"odom_age_s": f"{obs.odometry_age_s:.2f}", "scan_age_s": f"{obs.scan_age_s:.2f}"}
         if self._pilot_waiting:
@@ -549,7 +562,9 @@ class Supervisor:
         """Arrival, geofence, guard and health checks shared by the flying states."""
         lim = self.limits
         dist = self._goal_distance_m(obs)
-        if dist <= self.params.arrive_radius_m:
+        radius = self.params.arrive_radius_m if obs.arrive_radius_m is None \
+            else obs.arrive_radius_m
+        if obs.goal_final and dist <= radius:
             self.exit_reason = "reached"
             self._go(obs, State.ARRIVED, "reached", goal_dist_m=f"{dist:.2f}")
             return self._terminal(obs)

@@ -24,7 +24,7 @@ def write(tmp_path: Path, text: str) -> Path:
 @pytest.mark.parametrize("name", ["sim.yaml", "mission_example.yaml"])
 def test_shipped_configs_load(name):
     mission = load_mission(REPO / "configs" / name)
-    assert mission.goal is not None
+    assert mission.waypoints()
     assert mission.source.endswith(name)
 
 
