@@ -97,10 +97,11 @@ class Relay:
 # once, but it sometimes circles the trunk cluster at (7-11, 2-5) m for a minute first (one
 # clean-clone CI run timed out at 90 s while the vehicle was 5 m from the goal and closing).
 class Flight:
-    """One scp-sim + scp-companion pair through a relay; cleans both up."""
+    """One scp-sim + scp-companion pair through a relay; cleans both up. goal: one --goal,
+    several (waypoints in order), or () to fly the config's own goal / waypoints."""
 
     def __init__(self, tmp: Path, autopilot: str = "px4", world: str = "forest_a",
-                 goal: str = "18,0,1.5", sim_args: tuple[str, ...] = (),
+                 goal: str | tuple[str, ...] = "18,0,1.5", sim_args: tuple[str, ...] = (),
                  config: Path | None = None, timeout_s: float = 150.0, gcs: bool = False):
         self.tmp = tmp
         self.daemon_port = free_udp_port()
@@ -121,7 +122,9 @@ class Flight:
                                     env=env, cwd=REPO)
         cmd = [str(BIN / "scp-companion"), "run",
                "--config", str(config or REPO / "configs" / "sim.yaml"),
-               "--connect", f"udpin:127.0.0.1:{self.daemon_port}", "--goal", goal,
+               "--connect", f"udpin:127.0.0.1:{self.daemon_port}",
+               *[arg for g in ((goal,) if isinstance(goal, str) else goal)
+                 for arg in ("--goal", g)],
                "--log-dir", str(tmp / "logs"), "--summary-json", str(self.summary),
                "--timeout-s", str(timeout_s)]
         self.out = open(tmp / "companion.out", "w")  # noqa: SIM115 - closed in finish()

@@ -407,3 +407,21 @@ def test_a_sensor_on_its_own_component_keeps_its_own_clock(link, peer, port):
     finally:
         lidar.close()
     assert scans and abs(scans[-1].time_s - sent_s) < 0.05
+
+
+def test_ground_station_messages_reach_a_pymavlink_listener(link, peer):
+    # what companion.gcs sends, as a pymavlink peer on loopback receives it
+    contact(link, peer)
+    link.send_statustext("scp: FLYING wp 2/5, 12.3 m to go (engaged)")
+    link.send_named_value_float("scp_wp_m", 12.25)
+    link.system_status = mavlink.MAV_STATE_CRITICAL
+    pump(link, 1.3, peer, every=peer.heartbeat)
+    (text,) = peer.got("STATUSTEXT")
+    assert text.text == "scp: FLYING wp 2/5, 12.3 m to go (engaged)"
+    (value,) = peer.got("NAMED_VALUE_FLOAT")
+    assert (value.name, value.value) == ("scp_wp_m", pytest.approx(12.25))
+    ours = [h for h in peer.got("HEARTBEAT") if h.get_srcComponent() == 196]
+    assert ours and ours[-1].system_status == mavlink.MAV_STATE_CRITICAL
+    assert ours[-1].type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+    with pytest.raises(ValueError, match="10 characters"):
+        link.send_named_value_float("much_too_long", 1.0)

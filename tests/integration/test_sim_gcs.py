@@ -5,6 +5,8 @@ the same vehicle. Also: --record is written on SIGTERM."""
 import json
 import time
 
+import pytest
+
 from tests.integration.support import (
     SimProcess,
     client,
@@ -72,3 +74,36 @@ def test_gcs_pilot_sticks_and_modes(tmp_path):
     kinds = [e["kind"] for e in rec["events"]]
     assert "arm" in kinds and kinds.count("mode") >= 3
     assert rec["summary"]["samples"] > 100 and rec["summary"]["collisions"] == 0
+
+
+def test_home_is_configurable_and_companion_broadcasts_reach_the_gcs(tmp_path):
+    # --home sets HOME_POSITION / GLOBAL_POSITION_INT; the companion's STATUSTEXT and
+    # NAMED_VALUE_FLOAT (no target) are forwarded to the ground station, a setpoint is not
+    p_comp, p_gcs = free_udp_port(), free_udp_port()
+    comp, gcs = client(p_comp), client(p_gcs, sysid=255, compid=190)
+    args = ["--world", str(_empty_world(tmp_path)), "--autopilot", "ardupilot",
+            "--connect", f"udpout:127.0.0.1:{p_comp}", "--gcs", f"udpout:127.0.0.1:{p_gcs}",
+            "--speed", "4", "--boot-time", "0.5", "--home", "59.3293,18.0686,30"]
+    with SimProcess(args, tmp_path / "sim.log"):
+        wait_msg(comp, "HEARTBEAT", 5.0)
+        home = None
+        for _ in range(20):
+            comp.mav.command_long_send(1, 1, 512, 0, 242, 0, 0, 0, 0, 0, 0)
+            try:
+                home = wait_msg(comp, "HOME_POSITION", 0.5)
+                break
+            except AssertionError:
+                continue
+        assert home is not None
+        assert (home.latitude, home.longitude, home.altitude) == (593293000, 180686000, 30000)
+        drain(gcs)
+        comp.mav.statustext_send(6, b"scp: FLYING wp 1/3, 5.0 m to go")
+        comp.mav.named_value_float_send(0, b"scp_wp_m", 5.0)
+        comp.mav.set_position_target_local_ned_send(0, 1, 1, 1, 0x0DC7, 0, 0, 0, 0, 0, 0,
+                                                    0, 0, 0, 0, 0)
+        text = wait_msg(gcs, "STATUSTEXT", 3.0, lambda m: m.get_srcComponent() == 196)
+        assert text.text == "scp: FLYING wp 1/3, 5.0 m to go" and text.get_srcSystem() == 1
+        value = wait_msg(gcs, "NAMED_VALUE_FLOAT", 3.0)
+        assert value.name == "scp_wp_m" and value.get_srcComponent() == 196
+        with pytest.raises(AssertionError, match="no SET_POSITION_TARGET_LOCAL_NED"):
+            wait_msg(gcs, "SET_POSITION_TARGET_LOCAL_NED", 0.5)  # targeted: not forwarded
