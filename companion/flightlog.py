@@ -1,10 +1,11 @@
 """Flight logs, written as the flight goes: JSON lines (everything) or a flat CSV.
 
 JSON lines (``FlightLog``): every record has ``t`` (seconds since the log was opened,
-monotonic) and ``kind``: ``start`` (resolved config), ``goal``, ``state`` (supervisor
-transitions), ``setpoint``, ``odometry``, ``scan`` (hit points in local NED and the nearest
-raw hit, throttled), ``plan`` (planner stats), ``summary`` (the end-of-flight summary).
-Arrays become lists.
+monotonic) and ``kind``: ``start`` (resolved config), ``goal``, ``waypoint`` (the current
+waypoint changed: start / next / return), ``mission`` (lat/lon waypoints placed from
+HOME_POSITION), ``state`` (supervisor transitions), ``setpoint``, ``odometry``, ``scan``
+(hit points in local NED and the nearest raw hit, throttled), ``plan`` (planner stats),
+``summary`` (the end-of-flight summary). Arrays become lists.
 
 CSV (``CsvFlightLog``): the same ``write`` calls, folded into one row per odometry record
 (throttled) with the newest values of everything else: ``CSV_COLUMNS``. Scan points, plans
@@ -129,7 +130,7 @@ class CsvFlightLog(_LogFile):
             return False
         if kind == "state":
             self._state = str(fields.get("to_state", ""))
-        elif kind == "goal" and fields.get("goal_ned_m") is not None:
+        elif kind in ("goal", "waypoint") and fields.get("goal_ned_m") is not None:
             self._goal = [float(v) for v in fields["goal_ned_m"]]
         elif kind == "setpoint":
             self._setpoint = [float(v) for v in fields["vel_ned_m_s"]]

@@ -40,23 +40,29 @@ def _csv_tracks(path: str | Path) -> dict[str, np.ndarray]:
     rows = read_flight_csv(path)
     path_ne = [[r["north_m"], r["east_m"]] for r in rows
                if np.isfinite(r["north_m"]) and np.isfinite(r["east_m"])]
-    goals = [[r["goal_north_m"], r["goal_east_m"]] for r in rows
-             if np.isfinite(r["goal_north_m"]) and np.isfinite(r["goal_east_m"])]
+    goals: list[list[float]] = []  # the goal columns follow the current waypoint
+    for r in rows:
+        g = [r["goal_north_m"], r["goal_east_m"]]
+        if np.all(np.isfinite(g)) and (not goals or goals[-1] != g):
+            goals.append(g)
     return {
         "path_ne": np.array(path_ne, dtype=float).reshape(-1, 2),
         "scan_ne": np.empty((0, 2)),
         "goal_ne": np.array(goals[-1] if goals else [], dtype=float),
+        "waypoints_ne": np.array(goals, dtype=float).reshape(-1, 2),
     }
 
 
 def log_tracks(path: str | Path) -> dict[str, np.ndarray]:
-    """path_ne (P, 2) from odometry, scan_ne (S, 2) from scan records, goal_ne (2,) or empty;
-    from a JSON-lines log, or a CSV log (``.csv``: no scan points)."""
+    """path_ne (P, 2) from odometry, scan_ne (S, 2) from scan records, goal_ne (2,) or empty,
+    waypoints_ne (W, 2) the placed waypoints in order; from a JSON-lines log, or a CSV log
+    (``.csv``: no scan points, waypoints as the goal columns changed)."""
     if Path(path).suffix.lower() == ".csv":
         return _csv_tracks(path)
     path_ne: list[list[float]] = []
     scan_ne: list[list[float]] = []
     goal: list[float] = []
+    waypoints: list[list[float]] = []
     for rec in read_flight_log(path):
         kind = rec["kind"]
         if kind == "odometry" and rec.get("pos_ned_m"):
@@ -65,10 +71,15 @@ def log_tracks(path: str | Path) -> dict[str, np.ndarray]:
             scan_ne.extend(p for p in rec["points_ne_m"] if p is not None and None not in p)
         elif kind == "goal" and rec.get("goal_ned_m"):
             goal = rec["goal_ned_m"][:2]
+        elif kind in ("waypoint", "mission") and rec.get("waypoints_ned_m"):
+            waypoints = [p[:2] for p in rec["waypoints_ned_m"] if p is not None]
+    if waypoints:
+        goal = waypoints[-1]
     return {
         "path_ne": np.array(path_ne, dtype=float).reshape(-1, 2),
         "scan_ne": np.array(scan_ne, dtype=float).reshape(-1, 2),
         "goal_ne": np.array(goal, dtype=float),
+        "waypoints_ne": np.array(waypoints, dtype=float).reshape(-1, 2),
     }
 
 
@@ -94,6 +105,11 @@ def plot_flight(
     if len(path):
         ax.plot(path[:, 1], path[:, 0], c="tab:blue", lw=1.5, label="flown path")
         ax.plot(path[0, 1], path[0, 0], "go", label="start")
+    wps = tracks["waypoints_ne"]
+    if len(wps) > 1:
+        ax.plot(wps[:, 1], wps[:, 0], "r^", ms=9, label="waypoints")
+        for i, (n, e) in enumerate(wps, start=1):
+            ax.annotate(str(i), (e, n), textcoords="offset points", xytext=(6, 6), color="r")
     goal = tracks["goal_ne"]
     if goal.shape == (2,):
         ax.plot(goal[1], goal[0], "r*", ms=14, label="goal")

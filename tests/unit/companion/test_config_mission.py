@@ -21,7 +21,7 @@ def write(tmp_path: Path, text: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["sim.yaml", "mission_example.yaml"])
+@pytest.mark.parametrize("name", ["sim.yaml", "mission_example.yaml", "sim_waypoints.yaml"])
 def test_shipped_configs_load(name):
     mission = load_mission(REPO / "configs" / name)
     assert mission.waypoints()

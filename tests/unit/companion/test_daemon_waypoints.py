@@ -3,6 +3,7 @@ waypoints advanced in order, and what the ground station is told (STATUSTEXT wit
 characters, NAMED_VALUE_FLOAT, our HEARTBEAT's MAV_STATE)."""
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion import gcs
@@ -15,6 +16,7 @@ from companion.mission.geo import unproject_deg
 from companion.mission.waypoints import WaypointParams, WaypointTracker
 from companion.perception import Perception
 from companion.planner import PlannerConfig, make_planner
+from companion.plot import log_tracks
 from companion.supervisor import State, Supervisor, SupervisorParams
 from tests.unit.companion.test_daemon import Rig
 
@@ -54,13 +56,16 @@ def test_flies_waypoints_in_order_and_tells_the_ground_station(tmp_path):
         if d.done:
             break
     assert d.state is State.ARRIVED and d.exit_reason == "reached"
-    assert rig.daemon.mission.resolved_ned_m()[1] == __import__("pytest").approx(
+    assert rig.daemon.mission.resolved_ned_m()[1] == pytest.approx(
         [6.0, -2.0, -1.5], abs=1e-6)
     s = rig.daemon.summary("reached")
     assert s["waypoints_reached"] == 3 and s["waypoints_total"] == 3
     rig.daemon.flightlog.close()
     wps = [r for r in read_flight_log(rig.log_path) if r["kind"] == "waypoint"]
     assert [(r["event"], r["index"]) for r in wps] == [("start", 1), ("next", 2), ("next", 3)]
+    tracks = log_tracks(rig.log_path)  # what `scp-companion plot` draws
+    assert np.allclose(tracks["waypoints_ne"], [[3.0, -2.0], [6.0, -2.0], [8.0, 0.0]])
+    assert tracks["goal_ne"].tolist() == [8.0, 0.0]
     texts = [m.fields["text"] for m in rig.link.sent if m.kind == "statustext"]
     assert all(len(t) <= 50 and t.startswith("scp: ") for t in texts)
     assert any(t.startswith("scp: FLYING wp 1/3, ") and "m to go" in t for t in texts), texts
@@ -90,7 +95,7 @@ def test_waits_for_home_before_engaging_and_says_why(tmp_path):
             "severity": gcs.MAV_SEVERITY_NOTICE} in texts
     rig.link.inject(ev.HomePosition(rig.clock.t, 488.0, np.zeros(3), *HOME))
     d = rig.run_until(lambda d: d.state is State.FLYING, max_s=2.0)
-    assert rig.daemon.goal_ned_m[:2] == __import__("pytest").approx([5.0, 0.0], abs=1e-6)
+    assert rig.daemon.goal_ned_m[:2] == pytest.approx([5.0, 0.0], abs=1e-6)
 
 
 def test_a_lat_lon_waypoint_beyond_the_geofence_is_refused(tmp_path):
