@@ -55,6 +55,7 @@ from companion.supervisor import (
     SystemdNotifier,
     clamp_velocity,
 )
+from companion.supervisor.capture import CaptureParams, capture_velocity, in_capture_zone
 
 log = logging.getLogger(__name__)
 
@@ -214,6 +215,8 @@ class Daemon:
         self._waypoint_times_s: list[float] = []
         self.home_ned_m: np.ndarray | None = None
         self._perception_lock = threading.Lock()
+        self.capture = CaptureParams()  # the goal capture scp-bench also flies
+        self._capturing = False
         self._assembler = ScanAssembler(params.control.scan_assembly_window_s)
         self._executor = (
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="planner")
@@ -499,6 +502,24 @@ class Daemon:
         i = int(np.argmin(d))
         return float(d[i]), hits[i]
 
+    def _goal_capture(self, pos: np.ndarray | None, plan_vel: np.ndarray,
+                      now_s: float) -> np.ndarray:
+        """The plan's velocity, or near the final goal with a clear line to it the goal
+        capture's (companion.supervisor.capture: the rule every scp-bench row flies)."""
+        goal = self.goal_ned_m
+        capture = None
+        final = self.mission is None or self.mission.is_final
+        if (final and pos is not None and goal is not None
+                and in_capture_zone(pos, goal, self.capture)):
+            with self._perception_lock:
+                points = self.perception.points(now_s)  # (Q, 2)
+            capture = capture_velocity(pos, goal, points, self.capture)
+        if (capture is not None) != self._capturing:
+            self._capturing = capture is not None
+            log.info("goal capture %s goal_dist_m=%.2f", "on" if self._capturing else "off",
+                     math.inf if goal is None or pos is None else float(np.linalg.norm(goal - pos)))
+        return plan_vel if capture is None else capture
+
     def observe(self, now_s: float) -> Observation:
         """The supervisor's view of the world right now."""
         odom = self.state.odometry
@@ -506,6 +527,8 @@ class Daemon:
         plan_vel = None
         if self._plan is not None:
             plan_vel = sample_plan(self._plan, self._plan_stamp_s, now_s)
+            if plan_vel is not None:
+                plan_vel = self._goal_capture(pos, plan_vel, now_s)
         hits = self._raw_hits()
         clearance, nearest = self._nearest(hits, pos)
         scan_age = math.inf if self._scan_age_ref_s is None else max(

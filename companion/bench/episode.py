@@ -7,7 +7,10 @@ sensed distance field only, never on the true cylinders. Between planner steps s
 out at the daemon's rate (``setpoint_hz``), the plan sampled at the time elapsed since it was
 made, through the daemon's hard speed and altitude clamp (``supervisor.limits.clamp_velocity``;
 the supervisor's clearance guard is left out, so the table measures the planner); a failed
-planner step sends the daemon's brake. The vehicle is the stand-in's, fitted to a firmware
+planner step sends the daemon's brake. Within the daemon's goal-capture radius, with a clear
+straight line to the goal, the daemon's capture setpoint replaces the plan
+(``companion.supervisor.capture``, the same rule and ``CaptureParams`` for every row and for
+the daemon). The vehicle is the stand-in's, fitted to a firmware
 (``EpisodeParams.vehicle``: PX4 SIH by default), and the planner predicts with that
 firmware's fitted loop, its state tracked from the setpoints sent (``LoopObserver``), as the
 daemon does. Wall time is measured per planner step (ms/step, deadline misses) but never
@@ -35,6 +38,7 @@ from companion.perception import (
 )
 from companion.planner import PlannerConfig, PlannerState, make_planner
 from companion.planner.loop import LoopObserver, LoopParams
+from companion.supervisor.capture import CaptureParams, capture_velocity, in_capture_zone
 from companion.supervisor.limits import LimitParams, clamp_velocity
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
 from sim_bridge.physics.sim import SimParams, Simulation
@@ -43,6 +47,7 @@ from sim_bridge.physics.world import World
 
 log = logging.getLogger(__name__)
 
+CAPTURE_REACH_M = 1.0  # the capture zone is watched from this much farther out (> 0.1 s of flight)
 FAILURES = ("collision", "stuck", "timeout")
 """Failure kinds, in the order they are checked each sim step."""
 # The planner's loop for each stand-in vehicle (dynamics.loop: auto): the firmware's fit, and
@@ -67,6 +72,8 @@ class EpisodeParams:
     stuck_progress_m: float = 0.5  # ... where progress means the best distance shrank this much
     lidar_sectors: int = 72  # OBSTACLE_DISTANCE sectors, as scp-sim sends them
     snapshot_max_samples: int = 200  # sampled trajectories kept for the Fig. 1 style plot
+    # the daemon's goal capture, for every row (arrival stays the sim's 0.5 m sphere)
+    capture: CaptureParams = field(default_factory=CaptureParams)
 
     def __post_init__(self) -> None:
         for name in ("control_rate_hz", "sim_rate_hz", "setpoint_hz", "timeout_s",
@@ -161,6 +168,7 @@ class EpisodeResult:
     final_dist_to_goal_m: float
     path_ne_m: np.ndarray = field(repr=False)  # (N, 2) vehicle track at the control rate
     snapshot: Snapshot | None = field(default=None, repr=False)
+    captured_s: float = 0.0  # time flown on the goal-capture setpoint instead of the plan
 
     def row(self) -> dict[str, Any]:
         """The scalar fields, for CSV/JSON."""
@@ -173,6 +181,7 @@ class EpisodeResult:
             "planner_ms_max": self.planner_ms_max, "deadline_misses": self.deadline_misses,
             "planner_steps": self.planner_steps, "planner_errors": self.planner_errors,
             "final_dist_to_goal_m": self.final_dist_to_goal_m,
+            "captured_s": self.captured_s,
         }
 
 
@@ -204,6 +213,9 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
     cylinders = np.asarray(world.cylinders, dtype=float).reshape(-1, 3)
     vehicle_radius_m = sim.params.vehicle.radius_m
     limits = LimitParams()
+    capture_params = params.capture
+    capture_points = None  # (Q, 2) sensed points of this control period, near the zone
+    captured_setpoints = 0
     period_s = params.control_period_s
     sim_dt_s = 1.0 / params.sim_rate_hz
 
@@ -221,10 +233,17 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
     t0_s = sim.time_s
 
     def setpoint(plan: Any, plan_s: float) -> np.ndarray:
-        """What the daemon sends now: the plan sampled (clamped), or its brake."""
+        """What the daemon sends now: the goal capture or the plan sampled (clamped), or its
+        brake."""
+        nonlocal captured_setpoints
         now_s = sim.time_s
         pos = sim.vehicle.pos_ned_m
         if plan is not None:
+            capture = (None if capture_points is None
+                       else capture_velocity(pos, goal_ned_m, capture_points, capture_params))
+            if capture is not None:
+                captured_setpoints += 1
+                return clamp_velocity(capture, pos, limits)
             controls = plan.controls_ned_m_s
             idx = min(int((now_s - plan_s + 1e-9) / plan.dt_s), controls.shape[0] - 1)
             return clamp_velocity(controls[idx], pos, limits)
@@ -245,6 +264,10 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
                 msg["angle_offset"], msg["min_distance"], msg["max_distance"], msg["frame"])
             perception.add_scan(scan, pos_ned_m, yaw_rad)
         distances = perception.field(pos_ned_m[:2], now_s)
+        # the points the capture checks, whenever the zone is within reach of this period
+        capture_points = (perception.points(now_s)
+                          if in_capture_zone(pos_ned_m, goal_ned_m, capture_params, CAPTURE_REACH_M)
+                          else None)
         loop_state = None if observer is None else observer.state_for(loop, now_s)[1]
         state = PlannerState(pos_ned_m=pos_ned_m, vel_ned_m_s=vel_ned_m_s, loop=loop_state)
         if planner_ms:
@@ -308,6 +331,7 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
         planner_steps=len(planner_ms),
         planner_errors=planner_errors,
         final_dist_to_goal_m=float(np.linalg.norm(goal_ned_m - track[-1])),
+        captured_s=captured_setpoints / params.setpoint_hz,
         path_ne_m=np.asarray(track_ne_m),
         snapshot=snapshot,
     )

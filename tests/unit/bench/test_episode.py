@@ -54,3 +54,13 @@ def test_trials_get_different_seeds_and_bad_params_are_rejected():
         EpisodeParams(control_rate_hz=10.0, sim_rate_hz=25.0)
     with pytest.raises(ValueError, match="timeout_s"):
         EpisodeParams(timeout_s=-1.0)
+
+
+def test_goal_capture_finishes_the_flight_and_can_be_turned_off(seed):
+    from companion.supervisor.capture import CaptureParams
+
+    on = run_episode(TINY, SCP, trial=0, seed=seed)
+    assert on.success and 0.0 < on.captured_s < on.flight_time_s
+    off = run_episode(TINY, SCP, trial=0, seed=seed,
+                      params=EpisodeParams(capture=CaptureParams(capture_radius_m=0.0)))
+    assert off.captured_s == 0.0 and off.row()["captured_s"] == 0.0

@@ -248,3 +248,33 @@ def test_summary_reports_early_messages_apart_from_rejected_input():
     s = rig.daemon.summary("reached")
     assert s["rejected"] == {"rejected_stranger": 3, "bad_data": 2, "rejected_odometry": 1}
     assert s["before_autopilot"] == 7
+
+
+class HoverPlanner(WrappedPlanner):
+    """Plans as the inner planner does, but always sends a hover: a planner that cannot
+    capture the goal by itself (vanilla MPPI's near-goal hover)."""
+
+    def plan(self, state, goal, field):
+        r = self.inner.plan(state, goal, field)
+        return PlanResult(np.zeros_like(r.controls_ned_m_s), r.dt_s, r.path_ned_m,
+                          r.samples_path_ned_m, r.sample_costs, r.collision_free_share)
+
+
+def _hover_rig():
+    cfg = PlannerConfig(kind="scp").with_changes(
+        mppi={"num_samples": 10}, dynamics={"horizon_steps": 20, "dt_s": 0.05})
+    rig = Rig(planner=HoverPlanner(make_planner(cfg, np.random.default_rng(3))))
+    rig.pos = np.array([6.6, 0.0, -2.2])  # 1.4 m short of the goal, 0.7 m too high
+    return rig
+
+
+def test_goal_capture_finishes_a_flight_the_planner_hovers_short_of():
+    from companion.supervisor.capture import CaptureParams
+
+    rig = _hover_rig()
+    d = rig.run_until(lambda d: d.done, max_s=10.0)
+    assert d.state is State.ARRIVED and d.exit_reason == "reached"
+    off = _hover_rig()
+    off.daemon.capture = CaptureParams(capture_radius_m=0.0)
+    with pytest.raises(AssertionError, match="condition not reached"):
+        off.run_until(lambda d: d.done, max_s=5.0)
