@@ -40,6 +40,10 @@ from scipy.linalg import expm
 
 from companion.errors import PlannerError
 
+# discretisations kept by LoopObserver, keyed by the step in 0.1 ms: the gaps between
+# odometry and setpoints take a few hundred values, and each expm costs ~0.1 ms
+STEP_CACHE_SIZE = 4096
+
 
 @dataclass(frozen=True)
 class LoopParams:
@@ -340,7 +344,7 @@ class LoopObserver:
     def _step(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         key = round(h, 4)
         if key not in self._steps:
-            if len(self._steps) > 64:
+            if len(self._steps) >= STEP_CACHE_SIZE:
                 self._steps.clear()
             self._steps[key] = self._model._discrete(key)
         return self._steps[key]

@@ -253,9 +253,15 @@ def limit_approach(
     rel, dist = rel[near], dist[near]
     order = np.argsort(dist)
     allowed = approach_speed_m_s(dist, lim)  # (H,)
-    for i in order:
-        n = rel[i] / dist[i]
-        toward = float(vel[:2] @ n)
-        if toward > allowed[i]:
-            vel[:2] -= (toward - allowed[i]) * n
+    # one hit at a time, each on the velocity the nearer ones left: plain floats, as a numpy
+    # call per hit costs more than the arithmetic
+    vn, ve = float(vel[0]), float(vel[1])
+    for (rn, re), d, a in zip(rel[order].tolist(), dist[order].tolist(),
+                              allowed[order].tolist(), strict=True):
+        nn, ne = rn / d, re / d
+        toward = vn * nn + ve * ne
+        if toward > a:
+            vn -= (toward - a) * nn
+            ve -= (toward - a) * ne
+    vel[0], vel[1] = vn, ve
     return vel
