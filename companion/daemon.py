@@ -29,7 +29,9 @@ from companion.config.mission import ControlParams, RateParams
 from companion.flightlog import CsvFlightLog, FlightLog
 from companion.gcs import GcsReporter
 from companion.link import events as ev
+from companion.mission.download import MissionWatch
 from companion.mission.geo import GeoAnchor, projection_for
+from companion.mission.items import MissionRefused, mission_from_items
 from companion.mission.waypoints import WaypointParams, WaypointTracker
 from companion.perception import (
     ObstacleScan,
@@ -186,9 +188,12 @@ class Daemon:
         on_status: Callable[[str], None] | None = None,
         goal_relative: bool = False,
         mission: WaypointTracker | None = None,
+        mission_watch: MissionWatch | None = None,
+        acceptance_radius_m: float | None = None,
     ) -> None:
         """goal_ned_m (with goal_relative: north/east from the start) is the one-waypoint
-        mission; ``mission`` (a WaypointTracker) replaces it."""
+        mission; ``mission`` (a WaypointTracker) replaces it; ``mission_watch``: the mission
+        is the autopilot's own, downloaded (acceptance_radius_m its waypoints' default)."""
         self.link = link
         self._make_autopilot = make_autopilot
         self.autopilot: Autopilot | None = None
@@ -210,6 +215,8 @@ class Daemon:
                 supervisor.params.arrive_radius_m,
                 return_home=supervisor.params.on_arrival == "return")
         self.mission = mission
+        self.mission_watch = mission_watch
+        self._default_radius_m = acceptance_radius_m or supervisor.params.arrive_radius_m
         self.gcs = GcsReporter(link, params.rates.gcs_hz)
         self._mission_error: str | None = None
         self._waypoint_times_s: list[float] = []
@@ -267,6 +274,10 @@ class Daemon:
 
     def handle_event(self, event: object) -> None:
         """Route one link event to the adapter, the state tracker or perception."""
+        if isinstance(event, ev.MissionCurrent | ev.MissionCount | ev.MissionItem | ev.MissionAck):
+            if self.mission_watch is not None:
+                self.mission_watch.handle(event, self.clock())
+            return
         if self.autopilot is not None:
             self.autopilot.observe(event)
         elif not isinstance(event, ObstacleScan | ev.Odometry | ev.CommandAck):
@@ -607,6 +618,7 @@ class Daemon:
         self._ensure_autopilot()
         if self.autopilot is not None:
             self.autopilot.tick(now_s)
+        self._service_mission_watch(now_s)
         self._advance_waypoint(now_s)
         self._service_planner(now_s, want_plan=self.supervisor.state not in TERMINAL)
         obs = self.observe(now_s)
@@ -622,6 +634,56 @@ class Daemon:
     def _wp(self) -> tuple[int, int] | None:
         """(current waypoint number, 1-based, total) or None without a mission."""
         return None if self.mission is None else (self.mission.index + 1, self.mission.total)
+
+    # ---------------------------------------------------------------- autopilot's mission
+    def _service_mission_watch(self, now_s: float) -> None:
+        """mission.source autopilot: download the mission (again when the autopilot
+        announces another one) and fly what arrives (companion.mission.download)."""
+        w = self.mission_watch
+        if w is None or self.autopilot is None:
+            return
+        if self.autopilot.kind != "ardupilot":
+            w.poll_s = None  # PX4 announces every upload (MISSION_CURRENT mission_id)
+        items = w.tick(now_s, can_send=bool(self.link.connected))
+        if items is not None:
+            self._use_autopilot_mission(items, now_s)
+        elif w.last_error is not None and self.mission is None and not self._mission_error:
+            self._mission_error = f"mission download failed: {w.last_error}"
+            self.gcs.text(self._mission_error, 2)
+
+    def _use_autopilot_mission(self, items: list, now_s: float) -> None:
+        """Turn the downloaded items into the waypoint list and fly it from its first
+        waypoint; at start a mission with an item we do not fly is refused (FAILED, exit 2),
+        in flight such a re-upload is refused and the mission flown so far goes on."""
+        first = self.mission is None
+        try:
+            am = mission_from_items(items, self.autopilot.kind if self.autopilot else None)
+        except MissionRefused as exc:
+            text = f"mission refused: {exc}"
+            log.error("%s%s", text, "" if first else " (keeping the mission being flown)")
+            self.gcs.text(f"mission refused: {str(exc).split(':')[0]}", 2)  # "item 2 DO_..."
+            if first:
+                self._mission_error = text
+            return
+        if am.on_arrival is not None and am.on_arrival != self.supervisor.params.on_arrival:
+            self.supervisor.params = replace(self.supervisor.params, on_arrival=am.on_arrival)
+        tracker = WaypointTracker(am.waypoints, self._default_radius_m,
+                                  return_home=self.supervisor.params.on_arrival == "return")
+        if self.home_ned_m is not None:
+            tracker.set_start(self.home_ned_m)
+        self.mission = tracker
+        home = None if self.autopilot is None else self.autopilot.home
+        log.warning("mission from the autopilot: %s first_seq=%d waypoints=%s on_arrival=%s",
+                    am.describe(), am.first_seq, [wp.describe() for wp in am.waypoints],
+                    self.supervisor.params.on_arrival)
+        self.gcs.text(f"{'' if first else 'new '}mission from autopilot: {am.describe()}")
+        if home is not None:
+            self._on_home(home)
+        self._next_plan_s = -math.inf  # replan for the new first waypoint
+        if self.flightlog is not None:
+            self.flightlog.write("waypoint", now_s, index=1, total=tracker.total,
+                                 event="autopilot_mission",
+                                 waypoints=[wp.describe() for wp in am.waypoints])
 
     def _advance_waypoint(self, now_s: float) -> None:
         """Next waypoint once within the current one's acceptance radius (while we fly)."""
@@ -647,8 +709,10 @@ class Daemon:
     def _tell_gcs(self, d: Decision, obs: Observation, now_s: float) -> None:
         """MAV_STATE, the waiting-mission notice and NAMED_VALUE_FLOAT (companion.gcs)."""
         waiting = None
-        if self.mission is not None and d.state is State.WAIT_DATA:
+        if d.state is State.WAIT_DATA and self.mission is not None:
             waiting = self.mission.waiting_for()
+        elif d.state is State.WAIT_DATA and self.mission_watch is not None:
+            waiting = "waiting for the autopilot's mission"
         self.gcs.waiting(now_s, waiting)
         dist = math.inf if self.mission is None else self.mission.distance_m(obs.pos_ned_m)
         clearance = obs.clearance_m - self.params.vehicle_radius_m

@@ -17,6 +17,7 @@ from companion.errors import ConfigError
 from companion.flightlog import CsvFlightLog, FlightLog
 from companion.link.mavlink_link import MavlinkLink
 from companion.link.params import LinkParams
+from companion.mission.download import MissionWatch
 from companion.mission.waypoints import WaypointParams, WaypointTracker
 from companion.perception import Perception, PerceptionParams
 from companion.planner import PlannerConfig, make_planner
@@ -64,10 +65,13 @@ def build_daemon(
     on_status=None,
     waypoints: tuple[WaypointParams, ...] | None = None,
     acceptance_radius_m: float | None = None,
+    autopilot_mission_poll_s: float | None = None,
 ) -> Run:
     """All parts wired; nothing is opened yet (``Run.open``). No flight log without
     logging_params. waypoints (acceptance_radius_m their default, else the supervisor's
-    arrive_radius_m) replace goal_ned_m."""
+    arrive_radius_m) replace goal_ned_m. autopilot_mission_poll_s (not None): fly the
+    autopilot's own mission (companion.mission.download), downloaded again this often on
+    ArduPilot."""
     link = MavlinkLink(link_params)
     notifier = SystemdNotifier()
     flightlog = None
@@ -107,6 +111,9 @@ def build_daemon(
         on_status=on_status,
         goal_relative=goal_relative,
         mission=mission,
+        mission_watch=(None if autopilot_mission_poll_s is None
+                       else MissionWatch(link, autopilot_mission_poll_s)),
+        acceptance_radius_m=acceptance_radius_m,
     )
     return Run(daemon, link, flightlog, notifier)
 
@@ -127,14 +134,15 @@ def build_run(
         log_dir=log_dir,
     )
     waypoints = mission.waypoints()
-    if not waypoints:
+    from_autopilot = mission.mission.source == "autopilot"
+    if not waypoints and not from_autopilot:
         raise ConfigError(f"{config_path}: no goal: add a goal or mission.waypoints section, or "
                           f"pass --goal N,E,ALT")
     logging.getLogger("companion").setLevel(mission.logging.level)
     log.info("mission source=%s url=%s waypoints=%s on_arrival=%s planner=%s", mission.source,
              mission.connection.url, "; ".join(wp.describe() for wp in waypoints),
              mission.supervisor.on_arrival, mission.planner.kind)
-    first = waypoints[0]
+    first = waypoints[0] if waypoints else None
     return build_daemon(
         mission.connection,
         mission.autopilot,
@@ -143,11 +151,13 @@ def build_run(
         mission.supervisor,
         DaemonParams(rates=mission.rates, control=mission.control,
                      vehicle_radius_m=mission.planner.cost.vehicle_radius_m),
-        None if first.is_global else np.array([first.north_m, first.east_m, -first.alt_m]),
-        goal_relative=first.relative is not False,
+        None if first is None or first.is_global
+        else np.array([first.north_m, first.east_m, -first.alt_m]),
+        goal_relative=first is not None and first.relative is not False,
         logging_params=mission.logging,
         resolved_config=mission.to_dict(),
         on_status=on_status,
         waypoints=waypoints,
         acceptance_radius_m=mission.acceptance_radius_m,
+        autopilot_mission_poll_s=mission.mission.autopilot_poll_s if from_autopilot else None,
     )

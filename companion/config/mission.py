@@ -326,6 +326,10 @@ def check_waypoints(mission: MissionConfig, file: str) -> None:
     if mission.goal is not None and mission.mission.waypoints:
         raise ConfigError(f"{file}: goal: give goal or mission.waypoints, not both "
                           f"(goal is the one-waypoint mission)")
+    if mission.mission.source == "autopilot" and mission.waypoints():
+        key = "mission.waypoints" if mission.mission.waypoints else "goal"
+        raise ConfigError(f"{file}: {key}: mission.source is autopilot: the waypoints come "
+                          f"from the autopilot's mission; remove {key} (or --goal)")
     lim = mission.supervisor.limits
     for i, wp in enumerate(mission.waypoints()):
         key = f"mission.waypoints[{i}]" if mission.mission.waypoints else "goal"

@@ -184,6 +184,53 @@ class StatusText:
 
 
 @dataclass(frozen=True)
+class MissionCurrent:
+    """MISSION_CURRENT: the autopilot's current item and mission size as it announces them
+    (PX4: ``total`` = items, 65535 when empty, and ``mission_id`` = the mission's CRC32, new
+    on every upload; ArduPilot: ``total`` = items without home, no ``mission_id`` (None))."""
+
+    time_s: float
+    seq: int
+    total: int
+    mission_id: int | None = None
+
+
+@dataclass(frozen=True)
+class MissionCount:
+    """MISSION_COUNT addressed to us: the answer to our MISSION_REQUEST_LIST."""
+
+    time_s: float
+    count: int
+    mission_type: int = 0
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """MISSION_ITEM_INT addressed to us: one item of the mission we download (x, y: degrees
+    x 1e7 in the global frames, z: metres)."""
+
+    time_s: float
+    seq: int
+    frame: int
+    command: int
+    params: tuple[float, float, float, float]
+    x: int
+    y: int
+    z: float
+    mission_type: int = 0
+
+
+@dataclass(frozen=True)
+class MissionAck:
+    """MISSION_ACK addressed to us (MAV_MISSION_RESULT ``result``, with its name)."""
+
+    time_s: float
+    result: int
+    result_name: str
+    mission_type: int = 0
+
+
+@dataclass(frozen=True)
 class LinkStatus:
     """The link went down (no autopilot HEARTBEAT for the timeout, or the port failed) or
     came back (first HEARTBEAT after that)."""
@@ -204,6 +251,10 @@ Event = Union[
     HomePosition,
     CommandAck,
     StatusText,
+    MissionCurrent,
+    MissionCount,
+    MissionItem,
+    MissionAck,
     LinkStatus,
     "ObstacleScan",
 ]

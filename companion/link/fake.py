@@ -20,7 +20,7 @@ from companion.link.mavlink_link import TYPE_MASK_VELOCITY, TYPE_MASK_VELOCITY_Y
 class SentMessage:
     """One message the code under test sent: kind is "command_long", "velocity_ned",
     "statustext" or "named_value_float"; fields hold the arguments (command, params,
-    type_mask, vel_ned_m_s, ...)."""
+    type_mask, vel_ned_m_s, ...); "mission" (kind, seq, result) too."""
 
     time_s: float
     kind: str
@@ -107,6 +107,15 @@ class FakeLink:
         self.sent.append(SentMessage(self._clock(), "statustext",
                                      {"text": text[:50], "severity": severity}))
         return True
+
+    def send_mission(self, kind: str, seq: int = 0, result: int = 0) -> bool:
+        self.sent.append(SentMessage(self._clock(), "mission",
+                                     {"kind": kind, "seq": seq, "result": result}))
+        return True
+
+    def missions(self) -> list[SentMessage]:
+        """The mission-protocol messages sent so far."""
+        return [m for m in self.sent if m.kind == "mission"]
 
     def send_named_value_float(self, name: str, value: float) -> bool:
         if len(name.encode("ascii", "replace")) > 10:

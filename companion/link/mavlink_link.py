@@ -548,6 +548,40 @@ class MavlinkLink:
             progress=getattr(msg, "progress", 0),
         )
 
+    def _for_us(self, msg: object) -> bool:
+        """A targeted message addressed to us (system and component, 0 = any)."""
+        return (getattr(msg, "target_system", 0) in (0, self.our_sysid)
+                and getattr(msg, "target_component", 0) in (0, self.params.our_compid))
+
+    def _on_mission_current(self, msg: object, now: float) -> ev.MissionCurrent:
+        """pymavlink 2.4.50's dialect stops at mission_mode; PX4 appends mission_id (uint32,
+        payload bytes 6-9, zeros truncated by MAVLink 2), which is read from the frame."""
+        buf = bytes(msg.get_msgbuf())
+        payload = buf[10:10 + buf[1]] if buf[:1] == b"\xfd" else b""
+        mission_id = (struct.unpack_from("<I", payload.ljust(10, b"\0"), 6)[0]
+                      if len(payload) > 6 else None)
+        return ev.MissionCurrent(time_s=now, seq=msg.seq, total=msg.total,
+                                 mission_id=mission_id)
+
+    def _on_mission_count(self, msg: object, now: float) -> ev.MissionCount | None:
+        if not self._for_us(msg):
+            return None
+        return ev.MissionCount(time_s=now, count=msg.count, mission_type=msg.mission_type)
+
+    def _on_mission_item_int(self, msg: object, now: float) -> ev.MissionItem | None:
+        if not self._for_us(msg):
+            return None
+        return ev.MissionItem(time_s=now, seq=msg.seq, frame=msg.frame, command=msg.command,
+                              params=(msg.param1, msg.param2, msg.param3, msg.param4),
+                              x=msg.x, y=msg.y, z=msg.z, mission_type=msg.mission_type)
+
+    def _on_mission_ack(self, msg: object, now: float) -> ev.MissionAck | None:
+        if not self._for_us(msg):
+            return None
+        return ev.MissionAck(time_s=now, result=msg.type,
+                             result_name=enum_name("MAV_MISSION_RESULT", msg.type),
+                             mission_type=msg.mission_type)
+
     def _on_statustext(self, msg: object, now: float) -> ev.StatusText:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
         return ev.StatusText(time_s=now, severity=msg.severity, text=text.rstrip("\x00"))
@@ -628,6 +662,9 @@ class MavlinkLink:
             rates[mavlink.MAVLINK_MSG_ID_HEARTBEAT] = p.heartbeat_request_hz
         if self.autopilot_kind == "ardupilot":
             rates[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = p.ekf_status_hz
+            # Copter streams nothing unasked; MISSION_CURRENT announces a new mission's size
+            # (PX4 sends it at ~1 Hz on every link by itself, measured)
+            rates[mavlink.MAVLINK_MSG_ID_MISSION_CURRENT] = p.mission_current_hz
         for msg_id, rate_hz in rates.items():
             if rate_hz > 0.0:
                 self.send_command_long(
@@ -684,6 +721,22 @@ class MavlinkLink:
             0.0,
             0.0 if yaw_rate_rad_s is None else float(yaw_rate_rad_s),
         )
+
+    def send_mission(self, kind: str, seq: int = 0, result: int = 0) -> bool:
+        """One mission-protocol message to the trusted autopilot (mission type 0):
+        kind "request_list", "request_int" (item seq) or "ack" (MAV_MISSION_RESULT result).
+        False when it could not be sent."""
+        if self.autopilot_sysid is None:
+            self.counters["send_dropped"] += 1
+            return False
+        target = (self.autopilot_sysid, self.autopilot_compid or 0)
+        if kind == "request_list":
+            return self._send("mission_request_list_send", *target, 0)
+        if kind == "request_int":
+            return self._send("mission_request_int_send", *target, seq, 0)
+        if kind == "ack":
+            return self._send("mission_ack_send", *target, result, 0)
+        raise ValueError(f"unknown mission message kind {kind!r}")
 
     def send_named_value_float(self, name: str, value: float) -> bool:
         """NAMED_VALUE_FLOAT (broadcast, the ground station plots it); name at most 10 chars."""

@@ -86,6 +86,9 @@ class LinkParams:
     ekf_status_hz: float = bounded(
         2.0, lo=0.0, hi=50.0, doc="requested EKF_STATUS_REPORT rate (ArduPilot only)"
     )
+    mission_current_hz: float = bounded(
+        1.0, lo=0.0, hi=10.0, doc="requested MISSION_CURRENT rate (ArduPilot only)"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -69,8 +70,17 @@ class WaypointParams:
 
 @dataclass(frozen=True)
 class MissionParams:
-    """The ``mission:`` section: the waypoints in order and their default acceptance."""
+    """The ``mission:`` section: the waypoints in order and their default acceptance, or
+    ``source: autopilot``: the mission the pilot uploaded to the flight controller
+    (companion.mission.download, companion.mission.items)."""
 
+    source: Literal["file", "autopilot"] = documented(
+        "file", "file: the waypoints here (or goal); autopilot: download the autopilot's own "
+        "mission (NAV_WAYPOINT / TAKEOFF / LAND / RETURN_TO_LAUNCH items) and follow re-uploads")
+    autopilot_poll_s: float = bounded(
+        2.0, lo=0.2, hi=60.0,
+        doc="source autopilot, ArduPilot: download again this often (it does not announce a "
+            "re-upload of as many items; PX4 does, by MISSION_CURRENT mission_id)")
     waypoints: tuple[WaypointParams, ...] = documented(
         (), "the waypoints in order, each as below (or [north_m, east_m, down_m] local NED)")
     acceptance_radius_m: float | None = bounded(
