@@ -68,7 +68,10 @@ class EpisodeParams:
     setpoint_hz: float = 20.0  # setpoints per second (the daemon's rate)
     vehicle: str = "px4"  # the stand-in's fitted vehicle: px4, ardupilot or ideal
     timeout_s: float = 90.0  # sim time after which a flight that has not arrived fails
-    stuck_window_s: float = 10.0  # no progress toward the goal for this long = stuck
+    # no progress toward the goal for this long = stuck; 10 s called slow detours stuck: in
+    # lattice (1.2 m gaps), dense and two random forests every "stuck" flight of SCP-MPPI
+    # reached with 30 s (docs/results.md, "The stuck rule")
+    stuck_window_s: float = 30.0
     stuck_progress_m: float = 0.5  # ... where progress means the best distance shrank this much
     lidar_sectors: int = 72  # OBSTACLE_DISTANCE sectors, as scp-sim sends them
     snapshot_max_samples: int = 200  # sampled trajectories kept for the Fig. 1 style plot

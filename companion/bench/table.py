@@ -68,6 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="run seed; trials derive from it")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+    parser.add_argument("--stuck-window-s", type=float, default=EpisodeParams.stuck_window_s,
+                        metavar="S", help="a flight whose best distance to the goal has not "
+                        "shrunk by 0.5 m for this long (sim s) is stuck (default %(default)s)")
     parser.add_argument("--vehicle", choices=("px4", "ardupilot", "ideal"), default="px4",
                         help="the stand-in's vehicle, fitted to that firmware (default px4; "
                              "ideal: the first-order vehicle of earlier versions)")
@@ -85,7 +88,11 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"scp-bench table: {exc}", file=sys.stderr)
         return 2
-    params = EpisodeParams(vehicle=args.vehicle)
+    try:
+        params = EpisodeParams(vehicle=args.vehicle, stuck_window_s=args.stuck_window_s)
+    except ValueError as exc:
+        print(f"scp-bench table: --stuck-window-s: {exc}", file=sys.stderr)
+        return 2
     jobs = build_jobs(worlds, methods, args.trials, args.seed, params)
     wall0 = time.monotonic()
     results = run_jobs(jobs, args.jobs, progress=sys.stderr)
