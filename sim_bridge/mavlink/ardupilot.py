@@ -17,6 +17,8 @@ this copies (tests/conformance checks both):
   -> nose into the direction of travel. base_mode always has manual input and stabilize.
 - Streams nothing but HEARTBEAT until asked (SET_MESSAGE_INTERVAL or REQUEST_DATA_STREAM);
   refuses ODOMETRY (DENIED).
+- The mission protocol as GCS_MAVLink/MissionItemProtocol*.cpp (sim_bridge.mavlink.mission,
+  ARDUPILOT_MISSION): item 0 is home, MISSION_CURRENT only when asked, without mission_id.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from sim_bridge.mavlink.autopilot import (
     AutopilotParams,
     Setpoint,
 )
+from sim_bridge.mavlink.mission import ARDUPILOT_MISSION
 
 STABILIZE, ALT_HOLD, GUIDED, LOITER, LAND, BRAKE = 0, 2, 4, 5, 9, 17
 _NAMES = {STABILIZE: "STABILIZE", ALT_HOLD: "ALT_HOLD", GUIDED: "GUIDED", LOITER: "LOITER",
@@ -84,6 +87,7 @@ class ArduPilot(Autopilot):
     default_intervals_s: ClassVar[dict[int, float]] = {mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0}
     refused_streams = frozenset({MSG_ODOMETRY})
     acks_set_mode = True
+    mission_dialect = ARDUPILOT_MISSION
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim_bridge.mavlink.mission import PX4_MISSION, MissionServer
 from sim_bridge.physics.sim import Simulation
 from sim_bridge.physics.vehicle import VehicleState
 
@@ -131,6 +132,7 @@ class Autopilot:
     acks_set_mode = False  # answer the SET_MODE message with COMMAND_ACK command=11
     prearm_present = True  # SYS_STATUS marks MAV_SYS_STATUS_PREARM_CHECK present
     projection = "aeqd"  # local NED -> lat/lon (sim_bridge.mavlink.geodesy)
+    mission_dialect = PX4_MISSION  # the mission protocol's firmware (sim_bridge.mavlink.mission)
     # behaviour kinds a mode maps to: hold, pilot, external, takeoff, land
     needs_position = frozenset({"hold", "external", "takeoff", "land"})
 
@@ -156,6 +158,7 @@ class Autopilot:
         self.crash_reported = False
         self.pending_takeoff_alt_m = params.takeoff_alt_m
         self.pending: list[Reply] = []
+        self.mission = MissionServer(self, self.mission_dialect)
 
     # ----- personality hooks -------------------------------------------------------------
     def initial_mode(self) -> Any:
@@ -259,6 +262,7 @@ class Autopilot:
             self.set_mode(self.mode_after_takeoff(), "takeoff complete", now_s)
         if self.armed:
             self.check_failsafes(now_s)
+        self.pending.extend(Reply(m, False) for m in self.mission.tick(now_s))
 
     def boot_text(self) -> str:
         return "EKF ready, GPS 3D fix"
@@ -376,7 +380,7 @@ class Autopilot:
             r.MAVLINK_MSG_ID_HEARTBEAT, r.MAVLINK_MSG_ID_SYS_STATUS, r.MAVLINK_MSG_ID_ATTITUDE,
             r.MAVLINK_MSG_ID_LOCAL_POSITION_NED, r.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
             r.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, r.MAVLINK_MSG_ID_HOME_POSITION, MSG_ODOMETRY,
-            r.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
+            r.MAVLINK_MSG_ID_EKF_STATUS_REPORT, r.MAVLINK_MSG_ID_MISSION_CURRENT,
         }) - self.refused_streams
 
     def handle_request_data_stream(self, msg: Any) -> None:

@@ -51,8 +51,22 @@ def handle(ap: Autopilot, msg: Any, now_s: float) -> list[Reply]:
         _handle_rc_override(ap, msg, now_s)
     elif kind == "REQUEST_DATA_STREAM":
         ap.handle_request_data_stream(msg)
+    elif kind.startswith("MISSION_"):
+        replies = _handle_mission(ap, msg, now_s)
     replies.extend(ap.take_pending())
     return replies
+
+
+def _handle_mission(ap: Autopilot, msg: Any, now_s: float) -> list[Reply]:
+    """The mission protocol (sim_bridge.mavlink.mission), for messages addressed to us."""
+    target = getattr(msg, "target_system", None)
+    if target is None:
+        return []
+    if not ap.for_me(msg.target_system, msg.target_component) and \
+            msg.target_component != mavlink.MAV_COMP_ID_MISSIONPLANNER:
+        ap.counters.foreign_target += 1
+        return []
+    return [Reply(m, to_sender) for m, to_sender in ap.mission.handle(msg, now_s)]
 
 
 def _ack(ap: Autopilot, msg: Any, command: int, result: int) -> Reply:

@@ -20,6 +20,8 @@ transition it cannot make now. What PX4 SITL (main, 2025-02, SIH) does, and this
   ~100 Hz, GLOBAL_POSITION_INT 30 Hz, SYS_STATUS and EXTENDED_SYS_STATE 5 Hz, HOME 0.5 Hz,
   HEARTBEAT 1 Hz. SET_MESSAGE_INTERVAL is FAILED for HEARTBEAT (it stays 1 Hz) and for
   EKF_STATUS_REPORT, which PX4 does not have. REQUEST_DATA_STREAM is ignored.
+- The mission protocol as PX4's mavlink_mission.cpp (sim_bridge.mavlink.mission, PX4_MISSION):
+  item 0 is the first item, MISSION_CURRENT carries the mission's CRC32 mission_id.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ class Px4(Autopilot):
         MSG_ODOMETRY: 1.0 / 30.0,
         mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0 / 30.0,
         mavlink.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,  # ~1 Hz on every link (measured)
     }
 
     def initial_mode(self) -> tuple[int, int]:

@@ -86,6 +86,8 @@ def build(ap: Autopilot, msg_id: int, now_s: float) -> Any | None:
         return ap.mav.home_position_encode(lat, lon, alt, *ap.home_ned_m.tolist(),
                                            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                                            int(now_s * 1e6))
+    if msg_id == r.MAVLINK_MSG_ID_MISSION_CURRENT:
+        return ap.mission.current_message()
     if msg_id == r.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         caps = (r.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | r.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | r.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED

@@ -170,6 +170,7 @@ class Firmware:
     proc: subprocess.Popen
     netns: NetNamespace | None = None
     _log: Any = field(default=None, repr=False)
+    gcs_url: str | None = None  # a second link for a ground station (PX4: its port 14550)
 
     def popen(self, argv: list[str], **kwargs: Any) -> subprocess.Popen:
         """Start a process that talks to the firmware (inside its namespace)."""
@@ -273,7 +274,7 @@ def start_px4(workdir: Path, sitl_dir: Path | None = None,
         netns.close()
         out.close()
         raise FirmwareError(f"cannot start PX4: {exc}") from exc
-    firmware = Firmware("px4", PX4_ONBOARD_URL, workdir, proc, netns, out)
+    firmware = Firmware("px4", PX4_ONBOARD_URL, workdir, proc, netns, out, gcs_url=PX4_GCS_URL)
     try:
         for name, value in (PX4_TEST_PARAMS if params is None else params).items():
             _px4_param_set(client_dir, name, value, proc)
@@ -286,14 +287,17 @@ def start_px4(workdir: Path, sitl_dir: Path | None = None,
 
 def start_arducopter(workdir: Path, port: int, instance: int = 0,
                      params: Mapping[str, float] | None = None,
-                     sitl_dir: Path | None = None) -> Firmware:
+                     sitl_dir: Path | None = None, gcs_port: int | None = None) -> Firmware:
     """ArduCopter SITL sending to udp 127.0.0.1:port (listen with udpin there); params are
-    written to a defaults file loaded after copter.parm."""
+    written to a defaults file loaded after copter.parm. gcs_port: SERIAL1 (MAVLink 2 in
+    SITL) sends to that port too, a second link for a ground station (``gcs_url``)."""
     sitl = _sitl_dir(sitl_dir)
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     argv = [str(sitl / "start-arducopter"), str(workdir), f"-I{instance}",
             "--serial0", f"udpclient:127.0.0.1:{port}"]
+    if gcs_port is not None:
+        argv += ["--serial1", f"udpclient:127.0.0.1:{gcs_port}"]
     if params:
         extra = workdir / "extra.parm"
         extra.write_text("".join(f"{k} {v}\n" for k, v in params.items()))
@@ -307,4 +311,6 @@ def start_arducopter(workdir: Path, port: int, instance: int = 0,
         raise FirmwareError(f"cannot start ArduCopter: {exc}") from exc
     log.info("arducopter started pid=%d workdir=%s port=%d instance=%d", proc.pid, workdir,
              port, instance)
-    return Firmware("arducopter", f"udpin:127.0.0.1:{port}", workdir, proc, None, out)
+    firmware = Firmware("arducopter", f"udpin:127.0.0.1:{port}", workdir, proc, None, out)
+    firmware.gcs_url = None if gcs_port is None else f"udpin:127.0.0.1:{gcs_port}"
+    return firmware

@@ -44,6 +44,7 @@ class Target:
     popen: Callable[..., subprocess.Popen]
     vehicle: VehicleParams  # the stand-in's fitted set for this kind
     _stop: Callable[[], None] = field(repr=False, default=lambda: None)
+    connect_gcs: Callable[[], Any] | None = field(repr=False, default=None)  # a GCS link
     notes: dict[str, Any] = field(default_factory=dict)  # what one scenario leaves the next
 
     def stop(self) -> None:
@@ -60,13 +61,13 @@ def _udp_client(url: str) -> Any:
 def start_firmware(kind: str, workdir: Path) -> Target:
     if kind == "px4":
         f = fw.start_px4(workdir)
-        gcs = fw.PX4_GCS_URL
     else:
-        f = fw.start_arducopter(workdir, port=fw.free_udp_port(), instance=11)
-        gcs = None
+        f = fw.start_arducopter(workdir, port=fw.free_udp_port(), instance=11,
+                                gcs_port=fw.free_udp_port())
     client = AutopilotClient(f.connect())
-    return Target(f"{kind}-firmware", PERSONALITY[kind], True, client, gcs, f.popen,
-                  vehicles.BY_NAME[PERSONALITY[kind]], f.stop)
+    return Target(f"{kind}-firmware", PERSONALITY[kind], True, client, f.gcs_url, f.popen,
+                  vehicles.BY_NAME[PERSONALITY[kind]], f.stop,
+                  connect_gcs=lambda: f.connect(f.gcs_url, sysid=255, compid=190))
 
 
 def start_stand_in(kind: str, workdir: Path) -> Target:
@@ -88,6 +89,14 @@ def start_stand_in(kind: str, workdir: Path) -> Target:
         log.close()
         conn.close()
 
+    gcs_url = f"udpin:127.0.0.1:{gcs_port}"
+
+    def connect_gcs() -> Any:
+        gcs = mavutil.mavlink_connection(gcs_url, source_system=255, source_component=190,
+                                         dialect="ardupilotmega")
+        gcs.mav.robust_parsing = True
+        return gcs
+
     return Target(f"{personality}-scp-sim", personality, False, AutopilotClient(conn),
-                  f"udpin:127.0.0.1:{gcs_port}", subprocess.Popen,
-                  vehicles.BY_NAME[personality], stop)
+                  gcs_url, subprocess.Popen, vehicles.BY_NAME[personality], stop,
+                  connect_gcs=connect_gcs)

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sim_bridge.sitl import fit, steps
+from sim_bridge.sitl import fit, mission_client, steps
 from sim_bridge.sitl.client import AutopilotClient
 from sim_bridge.sitl.firmware import missing_reason
 from tests.conformance.targets import Target, start_firmware, start_stand_in
@@ -192,6 +192,115 @@ def test_home_position_on_request(target):
     home = c.tel.latest["HOME_POSITION"]
     assert max(abs(home.x), abs(home.y), abs(home.z)) < 1.0  # home is at the local origin
     assert 0 < home.altitude / 1000.0 < 9000.0
+
+
+# ------------------------------------------------------------------------------ missions
+MISSION_POINTS = [(4.5, 2.2, 1.5), (11.0, -1.5, 2.0), (18.0, 0.0, 1.5)]  # north, east, alt
+PROJECTION = {"px4": "aeqd", "ardupilot": "equirect"}
+
+
+def _gcs(target: Target):
+    """The ground station's link (opened once per target, kept in notes); a udpin socket
+    can answer only once the autopilot's first message told it where to."""
+    if "gcs" not in target.notes:
+        gcs = target.connect_gcs()
+        assert gcs.wait_heartbeat(timeout=10.0) is not None, "no HEARTBEAT on the GCS link"
+        target.notes["gcs"] = gcs
+    return target.notes["gcs"]
+
+
+def _upload_points(target: Target, points, radius_m: float = 0.8) -> mission_client.Transfer:
+    c = target.client
+    home = c.tel.latest["HOME_POSITION"]
+    items = mission_client.waypoint_items(points, home.latitude / 1e7, home.longitude / 1e7,
+                                          PROJECTION[target.kind], radius_m,
+                                          home_item=target.kind == "ardupilot")
+    target.notes["uploaded"] = items
+    return mission_client.upload(_gcs(target), c.sysid, c.compid, items)
+
+
+def test_mission_upload_as_gcs_and_download_as_companion(target):
+    c = target.client
+    up = _upload_points(target, MISSION_POINTS)
+    assert up.result == mavlink.MAV_MISSION_ACCEPTED, up
+    if target.kind == "px4":
+        # PX4 asks with MISSION_REQUEST_INT once it has seen an _INT message (the first
+        # request of a boot may be MISSION_REQUEST); no STATUSTEXT on success (measured)
+        assert set(up.requests[1:]) == {"MISSION_REQUEST_INT"}, up.requests
+        assert len(up.requests) == 3
+    else:
+        # Copter asks with MISSION_REQUEST for every item, home (item 0) too, and tells the
+        # uploader "Flight plan received" (measured)
+        assert up.requests == ["MISSION_REQUEST"] * 4, up.requests
+        assert "Flight plan received" in up.texts, up.texts
+    down = mission_client.download(c.conn, c.sysid, c.compid)
+    wps = down.items[1:] if target.kind == "ardupilot" else down.items
+    assert down.count == len(MISSION_POINTS) + (target.kind == "ardupilot"), down
+    assert len(wps) == len(MISSION_POINTS)
+    for got, sent in zip(wps, target.notes["uploaded"][-3:], strict=True):
+        assert (got.command, got.x, got.y, got.z) == (sent[1], sent[6], sent[7], sent[8])
+        if target.kind == "px4":  # PX4 gives back what it got
+            assert got.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            assert got.param2 == pytest.approx(0.8)
+        else:  # Copter: the float frame, the acceptance radius in whole metres (measured)
+            assert got.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+            assert got.param2 == 0.0
+    if target.kind == "ardupilot":  # item 0 is home: frame GLOBAL, AMSL altitude
+        home, h = down.items[0], c.tel.latest["HOME_POSITION"]
+        assert home.frame == mavlink.MAV_FRAME_GLOBAL
+        assert abs(home.x - h.latitude) <= 2 and abs(home.y - h.longitude) <= 2
+        assert home.z == pytest.approx(h.altitude / 1000.0, abs=1.0)
+    assert down.duration_s < 2.0, down.duration_s
+
+
+def test_mission_current_announces_a_reupload(target):
+    """PX4 says which mission it holds on every link (total and a CRC32 mission_id, new on
+    every upload, sent at once); Copter only the size, and only when asked: a re-upload of
+    as many items is not announced at all (measured)."""
+    c = target.client
+    if target.kind == "ardupilot":
+        assert c.set_interval(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0).result == ACCEPTED
+    mission_client.drain(c.conn)
+    first = mission_client.mission_current(c.conn)
+    assert first is not None and first.total == len(MISSION_POINTS)
+    before = mission_client.mission_id(first)
+    moved = [(n + 1.0, e, a) for n, e, a in MISSION_POINTS]
+    assert _upload_points(target, moved).result == mavlink.MAV_MISSION_ACCEPTED
+    mission_client.drain(c.conn)
+    after = mission_client.mission_current(c.conn)
+    assert after is not None and after.total == len(MISSION_POINTS)
+    if target.kind == "px4":
+        assert before not in (None, 0) and mission_client.mission_id(after) not in (None, before)
+    else:
+        assert mission_client.mission_id(after) is None
+
+
+def test_mission_bad_input(target):
+    c = target.client
+    gcs = _gcs(target)
+    n = len(MISSION_POINTS) + (target.kind == "ardupilot")
+    # a request beyond the count, after a list
+    mission_client.drain(c.conn)
+    c.conn.mav.mission_request_list_send(c.sysid, c.compid, 0)
+    c.conn.recv_match(type="MISSION_COUNT", blocking=True, timeout=2.0)
+    c.conn.mav.mission_request_int_send(c.sysid, c.compid, n + 2, 0)
+    ack = c.conn.recv_match(type="MISSION_ACK", blocking=True, timeout=2.0)
+    assert ack is not None
+    assert ack.type == (mavlink.MAV_MISSION_ERROR if target.kind == "px4"
+                        else mavlink.MAV_MISSION_INVALID_SEQUENCE)
+    # MISSION_COUNT 60000: Copter refuses it (NO_SPACE, "Only 650 items are supported"); PX4
+    # accepts and asks for item 0 (measured), so the ground station cancels
+    up = mission_client.upload(gcs, c.sysid, c.compid, [(0,) * 9] * 60000, timeout_s=2.0,
+                               answer=0)
+    if target.kind == "px4":
+        assert up.result is None and up.requests[:1] == ["MISSION_REQUEST_INT"], up
+        gcs.mav.mission_ack_send(c.sysid, c.compid, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0)
+    else:
+        assert up.result == mavlink.MAV_MISSION_NO_SPACE, up
+        assert "Only 650 items are supported" in up.texts, up.texts
+    # the mission survived: still the three waypoints
+    down = mission_client.download(c.conn, c.sysid, c.compid)
+    assert down.count == n, down
 
 
 def test_takeoff_before_arming(target):
