@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-sitl lint bench table clean
+.PHONY: demo test test-slow test-sitl fuzz lint bench table clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ test-slow: $(STAMP)
 # says so and succeeds when they are not here.
 test-sitl: $(STAMP)
 	@$(PY) -m tests.sitl.run_all --out sitl-results
+
+# The long fuzz run (over 100,000 MAVLink frames; make test runs the same tests ~60x shorter).
+fuzz: $(STAMP)
+	@SCP_FUZZ_SCALE=60 $(PY) -m pytest -q -s tests/fuzz
 
 lint: $(STAMP)
 	@$(PY) -m ruff check .
