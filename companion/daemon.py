@@ -216,6 +216,7 @@ class Daemon:
                 return_home=supervisor.params.on_arrival == "return")
         self.mission = mission
         self.mission_watch = mission_watch
+        self._autopilot_mission: object | None = None  # the AutopilotMission being flown
         self._default_radius_m = acceptance_radius_m or supervisor.params.arrive_radius_m
         self.gcs = GcsReporter(link, params.rates.gcs_hz)
         self._mission_error: str | None = None
@@ -665,6 +666,10 @@ class Daemon:
             if first:
                 self._mission_error = text
             return
+        if am == self._autopilot_mission:  # ArduPilot's item 0 (home) moved at arming
+            log.info("autopilot mission changed outside the items flown: nothing to do")
+            return
+        self._autopilot_mission = am
         if am.on_arrival is not None and am.on_arrival != self.supervisor.params.on_arrival:
             self.supervisor.params = replace(self.supervisor.params, on_arrival=am.on_arrival)
         tracker = WaypointTracker(am.waypoints, self._default_radius_m,

@@ -71,12 +71,14 @@ def mission(tmp: Path, guid_timeout_s: float | None) -> Path:
     return path
 
 
-def start_firmware(kind: str, tmp: Path, guid_timeout_s: float | None = None) -> fw.Firmware:
+def start_firmware(kind: str, tmp: Path, guid_timeout_s: float | None = None,
+                   gcs_port: int | None = None) -> fw.Firmware:
+    """The firmware; gcs_port gives ArduCopter a ground station's link (PX4 has 14550)."""
     if kind == "px4":
         return fw.start_px4(tmp / "firmware")
     params = {} if guid_timeout_s is None else {"GUID_TIMEOUT": guid_timeout_s}
     return fw.start_arducopter(tmp / "firmware", port=free_udp_port(),
-                               instance=next(_instances), params=params)
+                               instance=next(_instances), params=params, gcs_port=gcs_port)
 
 
 def _daemon_argv(tmp: Path, world: str, port: int, guid_timeout_s: float | None,
