@@ -21,7 +21,7 @@ import numpy as np
 from companion.errors import LinkError
 from companion.link import events as ev
 from companion.link.modes import is_offboard_mode, mode_name
-from companion.link.params import LinkParams, parse_serial_url
+from companion.link.params import LinkParams, parse_peer, parse_serial_url
 from companion.link.timesync import BootClock
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks the wire protocol from this
@@ -123,6 +123,14 @@ class MavlinkLink:
         self._next_heartbeat_poll_s = -math.inf
         self._own_requests = 0  # REQUEST_MESSAGEs of the link's own, their ACKs not passed on
         self._next_stranger_log_s = -math.inf
+        # udpin: the autopilot's address once identified (we send there only and drop other
+        # senders before parsing), the explicit extra peers, and the sender of the datagram
+        # being parsed
+        self._autopilot_addr: tuple[str, int] | None = None
+        self._allowed: frozenset[tuple[str, int]] = frozenset(
+            parse_peer(p) for p in params.allow_peers)
+        self._datagram_addr: tuple[str, int] | None = None
+        self._next_address_log_s = -math.inf
         self._reader: Callable[[mavutil.mavfile], list | None] = self._read_stream
         self._scan_codec: tuple[Callable, Callable, type[Exception]] | None = None
 
@@ -338,10 +346,19 @@ class MavlinkLink:
     def _read_datagram(self, conn: mavutil.mavfile) -> list | None:
         """UDP: every message of one datagram, None once nothing waits. A MAVLink packet
         never spans datagrams, so bytes left over from a truncated one are dropped instead of
-        swallowing the next good packets."""
-        data = conn.recv()
-        if not data:
-            return None
+        swallowing the next good packets. On udpin the datagram's sender decides first
+        (``_sender_allowed``): pymavlink's own recv() would make every sender a client that
+        receives all we send."""
+        if conn.udp_server:
+            data = self._receive_from(conn)
+            if data is None:
+                return None
+            if not data:
+                return []
+        else:
+            data = conn.recv()
+            if not data:
+                return None
         if conn.first_byte:
             conn.auto_mavlink_version(data)
         parser = conn.mav
@@ -354,6 +371,48 @@ class MavlinkLink:
         for msg in msgs:
             conn.post_message(msg)
         return msgs
+
+    def _receive_from(self, conn: mavutil.mavfile) -> bytes | None:
+        """One datagram from a udpin socket: its bytes, b"" when its sender is not allowed
+        (dropped unparsed, counted), None once nothing waits."""
+        try:
+            data, addr = conn.port.recvfrom(65535)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except ConnectionRefusedError:
+            return None
+        if not self._sender_allowed(addr):
+            self.counters["rejected_address"] += 1
+            now = self._clock()
+            if now >= self._next_address_log_s:
+                self._next_address_log_s = now + STRANGER_LOG_INTERVAL_S
+                log.warning("dropping datagrams from %s:%d (the autopilot is at %s:%d) "
+                            "rejected_total=%d", *addr, *self._autopilot_addr,
+                            self.counters["rejected_address"])
+            return b""
+        self._datagram_addr = addr
+        if self._autopilot_addr is None:  # until it is found, answer whoever speaks MAVLink
+            conn.clients.add(addr)
+        return data
+
+    def _sender_allowed(self, addr: tuple[str, int]) -> bool:
+        """Before the autopilot is found, and while its link is lost (it may come back from a
+        reboot on a new port), anyone may be heard; otherwise the autopilot and allow_peers."""
+        if self._autopilot_addr is None or not self._connected:
+            return True
+        return addr == self._autopilot_addr or addr in self._allowed
+
+    def _pin_address(self) -> None:
+        """Talk to the autopilot's address (and allow_peers) only, from now on."""
+        conn, addr = self._conn, self._datagram_addr
+        if conn is None or not getattr(conn, "udp_server", False) or addr is None:
+            return
+        if addr != self._autopilot_addr:
+            log.warning("autopilot address %s:%d; sending there%s only", *addr,
+                        " and to allow_peers" if self._allowed else "")
+        self._autopilot_addr = addr
+        conn.clients.clear()
+        conn.clients.update({addr, *self._allowed})
 
     # ----------------------------------------------------------------- filtering
     def _handle(self, msg: object, now: float, out: list) -> None:
@@ -393,6 +452,10 @@ class MavlinkLink:
             out.append(event)
         if mtype == "HEARTBEAT":
             self._last_heartbeat_s = now
+            addr = self._datagram_addr
+            if self._autopilot_addr is None or (addr != self._autopilot_addr
+                                                and addr not in self._allowed):
+                self._pin_address()
             self._set_connected(True, "heartbeat", out)
 
     def _is_autopilot_heartbeat(self, msg: object, sysid: int, compid: int) -> bool:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import socket
 from dataclasses import dataclass
 from typing import Literal
 
@@ -19,6 +20,18 @@ def parse_serial_url(url: str) -> tuple[str, int] | None:
     if match is None:
         return None
     return match["device"], int(match["baud"] or 57600)
+
+
+def parse_peer(text: str) -> tuple[str, int]:
+    """("IP", port) of an ``allow_peers`` entry; ValueError unless it is IPv4:PORT."""
+    host, _, port = str(text).rpartition(":")
+    try:
+        socket.inet_aton(host)
+        if host.count(".") != 3 or not port.isdigit() or not 0 < int(port) < 65536:
+            raise OSError
+    except OSError:
+        raise ValueError(f"allow_peers: {text!r} is not IPv4:PORT, e.g. 127.0.0.1:14550") from None
+    return host, int(port)
 
 
 def check_url(url: str) -> None:
@@ -54,6 +67,10 @@ class LinkParams:
         None, lo=1, hi=255, doc="our system id; null = the vehicle's once seen (1 before)"
     )
     our_compid: int = bounded(196, lo=1, hi=255, doc="our component id (196 = obstacle avoidance)")
+    allow_peers: tuple[str, ...] = documented(
+        (), "udpin only: IP:PORT peers besides the autopilot's own address that may send to us "
+        "and receive what we send (a mavlink-router endpoint); empty = the autopilot only",
+    )
     heartbeat_hz: float = bounded(1.0, lo=0.2, hi=10.0, doc="rate of our HEARTBEAT")
     link_timeout_s: float = bounded(
         3.0, lo=0.5, hi=60.0, doc="no autopilot HEARTBEAT for this long = link lost"
@@ -93,6 +110,8 @@ class LinkParams:
     def __post_init__(self) -> None:
         check_fields(self)
         check_url(self.url)
+        for peer in self.allow_peers:
+            parse_peer(peer)
         if self.reconnect_max_s < self.reconnect_min_s:
             raise ValueError(
                 f"reconnect_max_s must be >= reconnect_min_s ({self.reconnect_min_s:g}), "

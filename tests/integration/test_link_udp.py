@@ -227,8 +227,87 @@ def test_stranger_sysid_rejected_and_counted(link, peer, port):
         stranger.close()
     assert not [e for e in events if isinstance(e, ev.Odometry)]
     assert not [e for e in events if isinstance(e, ev.VehicleStatus) and e.sysid == 42]
-    assert link.counters["rejected_stranger"] >= 3
+    # another address: dropped before parsing, whatever it claims to be
+    assert link.counters["rejected_address"] >= 3
     assert link.autopilot_sysid == 1
+
+
+def _bound_peer(port: int, sysid: int, compid: int = 1) -> Peer:
+    """A Peer whose socket has a fixed local address before it sends anything."""
+    p = Peer(port, sysid=sysid, compid=compid)
+    p.conn.port.bind(("127.0.0.1", free_udp_port()))
+    return p
+
+
+def test_a_stranger_address_hears_nothing_and_is_not_parsed(link, peer, port):
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger.bind(("127.0.0.1", 0))
+    stranger.setblocking(False)
+    try:
+        contact(link, peer)
+        # junk and a valid HEARTBEAT claiming to be the autopilot (sysid 1), from elsewhere
+        spoof = Peer(port)
+        spoof.conn.port = stranger
+        stranger.sendto(b"junk", ("127.0.0.1", port))
+        spoof.heartbeat()
+        peer.received.clear()
+        pump(link, 1.2, peer, every=lambda: (peer.heartbeat(),
+                                             link.send_velocity_ned((0.5, 0.0, 0.0))))
+        got = []
+        while True:
+            try:
+                got.append(stranger.recv(65535))
+            except BlockingIOError:
+                break
+        assert got == []  # neither our HEARTBEAT nor a single setpoint reached it
+        assert link.counters["rejected_address"] >= 2
+        assert peer.got("HEARTBEAT") and peer.got("SET_POSITION_TARGET_LOCAL_NED")
+    finally:
+        stranger.close()
+
+
+def test_allow_peers_are_heard_and_hear_us(port):
+    router = _bound_peer(port, sysid=255, compid=190)  # a GCS behind a mavlink-router
+    host, rport = router.conn.port.getsockname()
+    router_addr = f"{host}:{rport}"
+    lk = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}", allow_peers=(router_addr,)))
+    lk.open()
+    autopilot = Peer(port)
+    try:
+        contact(lk, autopilot)
+        router.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                       0, 0, mavlink.MAV_STATE_ACTIVE)
+        pump(lk, 1.2, autopilot, router, every=autopilot.heartbeat)
+        assert [m for m in router.got("HEARTBEAT") if m.get_srcComponent() == 196]
+        assert lk.counters["rejected_address"] == 0
+        assert lk.counters["rejected_stranger"] >= 1  # heard, then filtered by its sysid
+    finally:
+        lk.close()
+        autopilot.close()
+        router.close()
+
+
+def test_the_autopilot_back_on_a_new_port_after_the_link_was_lost(link, peer, port):
+    contact(link, peer)
+    peer.close()
+    events = pump(link, 1.0)
+    assert not link.connected  # link_timeout_s 0.6
+    rebooted = Peer(port)  # same sysid/compid, new source port
+    try:
+        events = contact(link, rebooted)
+        assert any(isinstance(e, ev.LinkStatus) and e.connected for e in events)
+        rebooted.received.clear()
+        pump(link, 1.2, rebooted, every=rebooted.heartbeat)
+        assert [m for m in rebooted.got("HEARTBEAT") if m.get_srcComponent() == 196]
+    finally:
+        rebooted.close()
+
+
+def test_allow_peers_must_be_ip_and_port():
+    with pytest.raises(ValueError, match="allow_peers"):
+        LinkParams(allow_peers=("router.local:14550",))
+    with pytest.raises(ValueError, match="allow_peers"):
+        LinkParams(allow_peers=("127.0.0.1:0",))
 
 
 def test_configured_sysid_ignores_other_autopilots(port):
@@ -251,15 +330,12 @@ def test_configured_sysid_ignores_other_autopilots(port):
 def test_garbage_and_truncated_packets_do_not_crash(link, peer, port):
     contact(link, peer)
     peer.attitude()
-    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        good = peer.conn.mav.local_position_ned_encode(1000, 4.0, 0.0, -3.0, 0.0, 0.0, 0.0)
-        packet = good.pack(peer.conn.mav)
-        for blob in (b"\x00\xff" * 40, packet[:7], packet[:-3], b"\xfd" + b"\x01" * 300,
-                     bytes(range(256))):
-            raw.sendto(blob, ("127.0.0.1", port))
-    finally:
-        raw.close()
+    raw = peer.conn.port  # from the autopilot's own address: other senders are not parsed
+    good = peer.conn.mav.local_position_ned_encode(1000, 4.0, 0.0, -3.0, 0.0, 0.0, 0.0)
+    packet = good.pack(peer.conn.mav)
+    for blob in (b"\x00\xff" * 40, packet[:7], packet[:-3], b"\xfd" + b"\x01" * 300,
+                 bytes(range(256))):
+        raw.sendto(blob, ("127.0.0.1", port))
     pump(link, 0.1, peer)
     odo: list = []
     for i in range(5):    # leftovers of a truncated datagram never eat good ones
@@ -371,26 +447,28 @@ def _unknown_frame(msgid: int, sysid: int, compid: int, payload: bytes = b"\x01\
 
 def test_unknown_message_ids_from_the_autopilot_are_not_strangers(link, peer, port):
     contact(link, peer)
-    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        for msgid in (8, 380, 411, 436):
-            raw.sendto(_unknown_frame(msgid, 1, 1), ("127.0.0.1", port))
-        raw.sendto(_unknown_frame(411, 42, 1), ("127.0.0.1", port))
-        pump(link, 0.2, peer)
-    finally:
-        raw.close()
+    raw = peer.conn.port  # the autopilot's own address
+    for msgid in (8, 380, 411, 436):
+        raw.sendto(_unknown_frame(msgid, 1, 1), ("127.0.0.1", port))
+    raw.sendto(_unknown_frame(411, 42, 1), ("127.0.0.1", port))
+    pump(link, 0.2, peer)
     assert link.counters["unknown_message_id"] == 4
     assert link.counters["rejected_stranger"] == 1
 
 
-def test_a_sensor_on_its_own_component_keeps_its_own_clock(link, peer, port):
+def test_a_sensor_on_its_own_component_keeps_its_own_clock(port):
     # scp-sim proxy (or a LiDAR behind mavlink-router) stamps scans with its own time since
     # start; here 0.6 s behind the autopilot's boot time, as seen on ArduCopter SITL: its
-    # scans must still be fresh
+    # scans must still be fresh. The LiDAR sends from its own address, listed in allow_peers.
     from companion.perception import ObstacleScan
 
+    lidar = _bound_peer(port, sysid=1, compid=158)
+    host, lidar_port = lidar.conn.port.getsockname()
+    link = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{port}",
+                                  allow_peers=(f"{host}:{lidar_port}",)))
+    link.open()
+    peer = Peer(port)
     contact(link, peer)
-    lidar = Peer(port, sysid=1, compid=158)
     t0 = time.monotonic()
     scans = []
     try:
@@ -406,6 +484,8 @@ def test_a_sensor_on_its_own_component_keeps_its_own_clock(link, peer, port):
             scans = [e for e in pump(link, 0.05, peer, lidar) if isinstance(e, ObstacleScan)]
     finally:
         lidar.close()
+        peer.close()
+        link.close()
     assert scans and abs(scans[-1].time_s - sent_s) < 0.05
 
 
