@@ -29,7 +29,8 @@ def test_every_row_has_a_meaning_and_numbers_have_a_range():
     assert all(key.startswith("planner.") for key in blank), blank
     assert len(blank) <= 2, blank
     for key, kind, _, limits, _ in rows:
-        if kind in ("float", "int", "float | None", "int | None") or kind.startswith("list of"):
+        numbers = kind.startswith("list of") and kind != "list of str"
+        if kind in ("float", "int", "float | None", "int | None") or numbers:
             assert limits, key
 
 
