@@ -5,8 +5,10 @@ encoded as OBSTACLE_DISTANCE exactly as ``scp-sim`` sends it, decoded by the dae
 perception (``scan_from_obstacle_distance`` -> ``Perception``), and the planner plans on the
 sensed distance field only, never on the true cylinders. Between planner steps setpoints go
 out at the daemon's rate (``setpoint_hz``), the plan sampled at the time elapsed since it was
-made, through the daemon's hard speed and altitude clamp (``supervisor.limits.clamp_velocity``;
-the supervisor's clearance guard is left out, so the table measures the planner); a failed
+made, through the daemon's hard speed and altitude clamp (``supervisor.limits.clamp_velocity``
+with the method's ``limits``, by default the supervisor's ``LimitParams()`` as a mission
+without a ``supervisor.limits`` section flies; the supervisor's clearance guard is left out,
+so the table measures the planner); a failed
 planner step sends the daemon's brake. Within the daemon's goal-capture radius, with a clear
 straight line to the goal, the daemon's capture setpoint replaces the plan
 (``companion.supervisor.capture``, the same rule and ``CaptureParams`` for every row and for
@@ -29,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from companion.bench import metrics
-from companion.errors import PlannerError
+from companion.config.loader import build
+from companion.errors import ConfigError, PlannerError
 from companion.perception import (
     Perception,
     PerceptionParams,
@@ -119,16 +122,27 @@ class EpisodeParams:
 
 @dataclass(frozen=True)
 class Method:
-    """One row of the table: a label, the planner configuration (nested dict) and optional
-    PerceptionParams overrides (empty: the perception defaults, as the daemon uses them)."""
+    """One row of the table: a label, the planner configuration (nested dict), optional
+    PerceptionParams overrides (empty: the perception defaults, as the daemon uses them) and
+    optional LimitParams overrides, the mission's ``supervisor.limits`` (empty: the
+    supervisor's defaults, e.g. the 2 m/s horizontal clamp)."""
 
     name: str
     label: str
     planner: dict[str, Any]
     perception: dict[str, Any] = field(default_factory=dict)
+    limits: dict[str, Any] = field(default_factory=dict)
 
     def config(self) -> PlannerConfig:
         return PlannerConfig.from_dict(self.planner)
+
+    def limit_params(self) -> LimitParams:
+        """The hard clamp's limits, checked as a mission's ``supervisor.limits`` is (unknown
+        keys, types, ranges); ValueError "limits.<key>: message"."""
+        try:
+            return build(LimitParams, self.limits, "", "limits")
+        except ConfigError as exc:  # "<file>: key: message", here without a file
+            raise ValueError(str(exc).removeprefix(": ")) from None
 
     def perception_params(self) -> PerceptionParams:
         unknown = set(self.perception) - {f.name for f in fields(PerceptionParams)}
@@ -215,7 +229,7 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
     goal_ned_m = np.asarray(world.goal_ned_m, dtype=float)
     cylinders = np.asarray(world.cylinders, dtype=float).reshape(-1, 3)
     vehicle_radius_m = sim.params.vehicle.radius_m
-    limits = LimitParams()
+    limits = method.limit_params()
     capture_params = params.capture
     capture_points = None  # (Q, 2) sensed points of this control period, near the zone
     captured_setpoints = 0

@@ -104,7 +104,8 @@ def main(args: argparse.Namespace) -> int:
     settings = {
         "command": " ".join(["scp-bench", *sys.argv[1:]]),
         "worlds": [w.name for w in worlds],
-        "methods": {m.name: {"planner": m.planner, "perception": m.perception}
+        "methods": {m.name: {"planner": m.planner, "perception": m.perception,
+                             "limits": m.limits}
                     for m in methods.values()},
         "trials": args.trials, "jobs": args.jobs, "seed": args.seed, "wall_time_s": wall_s,
         "episode": params.__dict__,
@@ -124,8 +125,9 @@ def main(args: argparse.Namespace) -> int:
 
 
 def load_methods(path: Path) -> dict[str, Method]:
-    """Methods from YAML ``{name: {label, planner, [perception]}}``; ValueError naming the file
-    and key."""
+    """Methods from YAML ``{name: {label, planner, [perception], [limits]}}``; ValueError naming
+    the file and key. ``limits`` is the mission's ``supervisor.limits`` (LimitParams keys) for
+    the bench's hard clamp; without it the supervisor's defaults."""
     try:
         data = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
@@ -135,14 +137,16 @@ def load_methods(path: Path) -> dict[str, Method]:
     methods = {}
     for name, spec in data.items():
         if (not isinstance(spec, dict) or not {"label", "planner"} <= set(spec)
-                or not set(spec) <= {"label", "planner", "perception"}):
+                or not set(spec) <= {"label", "planner", "perception", "limits"}):
             raise ValueError(f"{path}: {name}: expected the keys label, planner and optionally "
-                             "perception")
+                             "perception and limits")
         method = Method(name=str(name), label=str(spec["label"]), planner=spec["planner"],
-                        perception=spec.get("perception") or {})
+                        perception=spec.get("perception") or {},
+                        limits=spec.get("limits") or {})
         try:
             method.config()
             method.perception_params()
+            method.limit_params()
         except (ValueError, TypeError) as exc:
             raise ValueError(f"{path}: {name}: {exc}") from None
         methods[method.name] = method

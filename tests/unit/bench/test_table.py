@@ -66,3 +66,25 @@ def test_summary_counts_failures_and_averages_successes_only():
     assert s["flight_time_s"] == 15.0
     assert (s["collisions"], s["stucks"], s["timeouts"]) == (1, 1, 0)
     assert s["deadline_miss_pct"] == pytest.approx(10.0)
+
+
+def test_methods_limits_key_sets_the_clamp_and_is_checked(tmp_path, capsys):
+    from companion.supervisor.limits import LimitParams
+
+    # The shipped rows set no limits: the supervisor's defaults (the 2 m/s clamp), as before.
+    shipped = table.load_methods(table.DEFAULT_METHODS_FILE)
+    assert all(m.limit_params() == LimitParams() for m in shipped.values())
+    good = tmp_path / "methods.yaml"
+    good.write_text("fast:\n  label: F\n  planner: {cost: {speed_max_m_s: 3.0}}\n"
+                    "  limits: {speed_max_m_s: 3.2}\n")
+    assert table.load_methods(good)["fast"].limit_params().speed_max_m_s == 3.2
+    parser = argparse.ArgumentParser()
+    table.add_arguments(parser)
+    for limits, words in (("{speed_max_m_s: 0}", ("limits.speed_max_m_s", "(0, 20]")),
+                          ("{speed_max: 3}", ("limits.speed_max", "speed_max_m_s")),
+                          ("[3]", ("limits", "mapping"))):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(f"x:\n  label: X\n  planner: {{}}\n  limits: {limits}\n")
+        assert table.main(parser.parse_args(["--methods-file", str(bad)])) == 2
+        err = capsys.readouterr().err
+        assert "bad.yaml: x: " in err and all(w in err for w in words), err
