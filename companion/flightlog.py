@@ -10,18 +10,25 @@ HOME_POSITION), ``state`` (supervisor transitions), ``setpoint``, ``odometry``, 
 CSV (``CsvFlightLog``): the same ``write`` calls, folded into one row per odometry record
 (throttled) with the newest values of everything else: ``CSV_COLUMNS``. Scan points, plans
 and the config do not fit a flat row; use JSON lines when you need them.
+
+Both write whole lines straight to the kernel and rotate past a size limit (``_LogFile``).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
+import logging
 import math
-from collections.abc import Iterator
+import os
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import IO, Any, Self
+from typing import Any, Self
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 
 def _jsonable(value: Any) -> Any:
@@ -39,18 +46,83 @@ def _jsonable(value: Any) -> Any:
 
 
 class _LogFile:
-    """The open file of a flight log: flush, close, and use as a context manager."""
+    """The file of a flight log: whole lines only, bounded in size.
 
-    _fh: IO[str] | None
+    Each record goes to the kernel as one ``os.write`` of a complete line on an O_APPEND
+    descriptor (no user-space buffer), so a SIGKILL leaves every line that was written whole.
+    Past ``max_bytes`` the file is rotated (``flight-X.jsonl`` -> ``flight-X.1.jsonl`` ...,
+    ``max_files`` in all, the oldest deleted). A failed write (disk full) stops the log,
+    logged once and counted in ``write_errors``; the flight goes on without it.
+    """
+
+    path: Path
+    _fd: int | None = None
+    max_bytes: int = 0  # 0: no limit
+    max_files: int = 1
+    write_errors: int = 0
+    rotations: int = 0
+    _size: int = 0
+
+    def _open(self, path: Path, max_bytes: int, max_files: int) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.max_bytes, self.max_files = int(max_bytes), max(1, int(max_files))
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
+        self._size = 0
+
+    def _write_line(self, line: str) -> bool:
+        if self._fd is None:
+            return False
+        data = line.encode("utf-8")
+        if self.max_bytes and self._size and self._size + len(data) > self.max_bytes:
+            self._rotate()
+            if self._fd is None:
+                return False
+        try:
+            os.write(self._fd, data)
+        except OSError as exc:
+            self.write_errors += 1
+            log.error("flight log stopped: cannot write %s: %s", self.path, exc)
+            self.close()
+            return False
+        self._size += len(data)
+        return True
+
+    def _rotated(self, n: int) -> Path:
+        return self.path.with_name(f"{self.path.stem}.{n}{self.path.suffix}")
+
+    def _rotate(self) -> None:
+        """Close the full file, shift the older ones up by one, start an empty one."""
+        self.close()
+        try:
+            if self.max_files == 1:
+                self.path.unlink(missing_ok=True)
+            else:
+                self._rotated(self.max_files - 1).unlink(missing_ok=True)
+                for n in range(self.max_files - 2, 0, -1):
+                    if self._rotated(n).exists():
+                        self._rotated(n).rename(self._rotated(n + 1))
+                self.path.rename(self._rotated(1))
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND,
+                               0o644)
+        except OSError as exc:
+            self.write_errors += 1
+            log.error("flight log stopped: cannot rotate %s: %s", self.path, exc)
+            return
+        self._size = 0
+        self.rotations += 1
+        self._after_rotate()
+
+    def _after_rotate(self) -> None:
+        """What a new file starts with (the CSV header)."""
 
     def flush(self) -> None:
-        if self._fh is not None:
-            self._fh.flush()
+        """Nothing to do: every line is written when it is made."""
 
     def close(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
     def __enter__(self) -> Self:
         return self
@@ -67,11 +139,10 @@ class FlightLog(_LogFile):
     """
 
     def __init__(
-        self, path: str | Path, start_s: float, throttle_s: dict[str, float] | None = None
+        self, path: str | Path, start_s: float, throttle_s: dict[str, float] | None = None,
+        max_bytes: int = 0, max_files: int = 1,
     ) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: IO[str] | None = self.path.open("w", encoding="utf-8")
+        self._open(Path(path), max_bytes, max_files)
         self._start_s = start_s
         self._throttle_s = dict(throttle_s or {})
         self._last_s: dict[str, float] = {}
@@ -79,7 +150,7 @@ class FlightLog(_LogFile):
 
     def write(self, kind: str, now_s: float, **fields: Any) -> bool:
         """Write one record unless throttled; True when written."""
-        if self._fh is None:
+        if self._fd is None:
             return False
         interval = self._throttle_s.get(kind)
         if interval is not None:
@@ -89,8 +160,7 @@ class FlightLog(_LogFile):
                 return False
             self._last_s[kind] = now_s
         record = {"t": round(now_s - self._start_s, 4), "kind": kind, **_jsonable(fields)}
-        self._fh.write(json.dumps(record, separators=(",", ":")) + "\n")
-        return True
+        return self._write_line(json.dumps(record, separators=(",", ":")) + "\n")
 
 CSV_COLUMNS = (
     "t", "state", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_rad",
@@ -108,12 +178,10 @@ class CsvFlightLog(_LogFile):
     takeover), the nearest raw scan hit since the previous row, and the goal.
     """
 
-    def __init__(self, path: str | Path, start_s: float, row_interval_s: float = 0.0) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: IO[str] | None = self.path.open("w", encoding="utf-8", newline="")
-        self._csv = csv.writer(self._fh)
-        self._csv.writerow(CSV_COLUMNS)
+    def __init__(self, path: str | Path, start_s: float, row_interval_s: float = 0.0,
+                 max_bytes: int = 0, max_files: int = 1) -> None:
+        self._open(Path(path), max_bytes, max_files)
+        self._after_rotate()
         self._start_s = start_s
         self._row_interval_s = row_interval_s
         self._last_row_s: float | None = None
@@ -126,7 +194,7 @@ class CsvFlightLog(_LogFile):
 
     def write(self, kind: str, now_s: float, **fields: Any) -> bool:
         """Fold one record into the next row; True when a row was written."""
-        if self._fh is None:
+        if self._fd is None:
             return False
         if kind == "state":
             self._state = str(fields.get("to_state", ""))
@@ -156,13 +224,23 @@ class CsvFlightLog(_LogFile):
                   float(odom.get("yaw_rad", math.nan)), *sp,
                   math.nan if self._planner_ms is None else self._planner_ms,
                   self._clearance_m, *goal]
-        self._csv.writerow(["" if isinstance(v, float) and not math.isfinite(v)
-                            else (f"{v:.6g}" if isinstance(v, float) else v) for v in values])
+        written = self._write_line(_csv_line(
+            ["" if isinstance(v, float) and not math.isfinite(v)
+             else (f"{v:.6g}" if isinstance(v, float) else v) for v in values]))
         self._setpoint = []
         self._planner_ms = None
         self._clearance_m = math.inf
-        return True
+        return written
 
+    def _after_rotate(self) -> None:
+        self._write_line(_csv_line(CSV_COLUMNS))
+
+
+def _csv_line(cells: Sequence[Any]) -> str:
+    """One CSV row as text, newline included."""
+    buf = io.StringIO()
+    csv.writer(buf).writerow(cells)
+    return buf.getvalue()
 
 
 def read_flight_csv(path: str | Path) -> list[dict[str, Any]]:

@@ -79,14 +79,16 @@ def build_daemon(
     if logging_params is not None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         base = Path(logging_params.dir) / f"flight-{stamp}"
+        bound = {"max_bytes": int(logging_params.max_mb * 1e6),
+                 "max_files": logging_params.max_files}
         if logging_params.format == "csv":
             flightlog = CsvFlightLog(base.with_suffix(".csv"), start_s,
-                                     row_interval_s=logging_params.odometry_interval_s)
+                                     row_interval_s=logging_params.odometry_interval_s, **bound)
         else:
             flightlog = FlightLog(
                 base.with_suffix(".jsonl"), start_s,
                 throttle_s={"scan": logging_params.scan_interval_s,
-                            "odometry": logging_params.odometry_interval_s},
+                            "odometry": logging_params.odometry_interval_s}, **bound,
             )
         flightlog.write("start", start_s, monotonic_s=start_s, goal_ned_m=goal_ned_m,
                         goal_relative=goal_relative,

@@ -181,6 +181,13 @@ class LoggingParams:
     odometry_interval_s: float = bounded(
         0.1, lo=0.0, hi=60.0, doc="at most one odometry record per this long (0 = every one)"
     )
+    max_mb: float = bounded(
+        100.0, lo=0.1, hi=100000.0,
+        doc="a flight log file past this size is rotated (flight-X.jsonl -> flight-X.1.jsonl)",
+    )
+    max_files: int = bounded(
+        5, lo=1, hi=1000, doc="flight log files kept per flight, the current one included"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -130,3 +130,76 @@ def test_plot_reads_a_csv_log(tmp_path):
     np.testing.assert_allclose(tr["goal_ne"], [4.0, 1.0])
     out = plot_flight(p, tmp_path / "p.png")
     assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_rotation_bounds_the_log(tmp_path):
+    p = tmp_path / "flight-x.jsonl"
+    with FlightLog(p, 0.0, max_bytes=2000, max_files=3) as fl:
+        for i in range(200):
+            assert fl.write("odometry", float(i), pos_ned_m=[i, 0.0, -1.5])
+        assert fl.rotations > 3
+    files = sorted(tmp_path.iterdir())
+    assert [f.name for f in files] == ["flight-x.1.jsonl", "flight-x.2.jsonl", "flight-x.jsonl"]
+    assert all(f.stat().st_size <= 2000 for f in files)
+    # the newest records are in the current file, the ones before in .1, whole lines each
+    last = list(read_flight_log(p))
+    older = list(read_flight_log(tmp_path / "flight-x.1.jsonl"))
+    assert last[-1]["pos_ned_m"][0] == 199 and older[-1]["t"] + 1 == last[0]["t"]
+
+
+def test_csv_rotation_starts_each_file_with_the_header(tmp_path):
+    from companion.flightlog import CsvFlightLog, read_flight_csv
+
+    p = tmp_path / "f.csv"
+    with CsvFlightLog(p, 0.0, max_bytes=1500, max_files=2) as fl:
+        for i in range(100):
+            fl.write("odometry", float(i), pos_ned_m=[i, 0.0, -1.5], vel_ned_m_s=[0, 0, 0])
+    assert len(read_flight_csv(p)) > 3 and len(read_flight_csv(tmp_path / "f.1.csv")) > 3
+
+
+def test_a_full_disk_stops_the_log_not_the_flight(tmp_path, monkeypatch):
+    import errno
+    import os as os_module
+
+    p = tmp_path / "f.jsonl"
+    fl = FlightLog(p, 0.0)
+    assert fl.write("state", 0.0, to_state="FLYING")
+    real_write = os_module.write
+
+    def full(fd, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os_module, "write", full)
+    assert not fl.write("state", 1.0, to_state="BRAKING")
+    assert fl.write_errors == 1
+    monkeypatch.setattr(os_module, "write", real_write)
+    assert not fl.write("state", 2.0, to_state="FLYING")  # stopped for good, no exception
+    fl.close()
+    assert [r["to_state"] for r in read_flight_log(p)] == ["FLYING"]
+
+
+def test_sigkill_leaves_every_written_line_whole(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    p = tmp_path / "f.jsonl"
+    script = (
+        "import sys, time\n"
+        "from companion.flightlog import FlightLog\n"
+        f"fl = FlightLog({str(p)!r}, 0.0)\n"
+        "i = 0\n"
+        "while True:\n"
+        "    fl.write('scan', float(i), points_ned_m=[[i, j, -1.5] for j in range(300)])\n"
+        "    i += 1\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    deadline = time.monotonic() + 20.0
+    while (not p.exists() or p.stat().st_size < 2_000_000) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    text = p.read_text()
+    assert len(text) > 2_000_000 and text.endswith("\n")  # no half-written last record
+    assert len(list(read_flight_log(p))) == text.count("\n")
