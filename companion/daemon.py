@@ -10,6 +10,7 @@ the plan started from.
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import logging
 import math
@@ -821,6 +822,7 @@ class Daemon:
         next_tick = start
         self.notifier.ready("waiting for autopilot")
         reason: str | None = None
+        pending: collections.deque = collections.deque()  # events read, not yet handled
         while True:
             now = self.clock()
             if stop is not None and stop.is_set():
@@ -840,9 +842,10 @@ class Daemon:
                 if self.planner_hung:
                     reason = "planner_hung"
                     break
+            elif pending:  # one at a time: a burst of events never holds up a setpoint
+                self.handle_event(pending.popleft())
             else:
-                for event in self.link.poll(min(next_tick - now, period)):
-                    self.handle_event(event)
+                pending.extend(self.link.poll(min(next_tick - now, period)))
         return reason
 
     def shutdown(self, reason: str, release_wait_s: float | None = None) -> None:
