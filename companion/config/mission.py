@@ -37,6 +37,7 @@ from companion.config.fields import bounded, check_fields, documented
 from companion.config.loader import build
 from companion.errors import ConfigError
 from companion.link.params import LinkParams
+from companion.link.signing import SigningSetupError, check_signing
 from companion.mission.waypoints import MissionParams, WaypointParams
 from companion.perception import PerceptionParams
 from companion.planner import PlannerConfig
@@ -380,6 +381,10 @@ def mission_from_dict(data: Any, file: str = "<mission>") -> MissionConfig:
         source=file,
     )
     check_waypoints(mission, file)
+    try:
+        check_signing(mission.connection.signing)
+    except SigningSetupError as exc:
+        raise ConfigError(f"{file}: connection.signing: {exc}") from None
     return mission
 
 

@@ -22,6 +22,7 @@ from companion.errors import LinkError
 from companion.link import events as ev
 from companion.link.modes import is_offboard_mode, mode_name
 from companion.link.params import LinkParams, parse_peer, parse_serial_url
+from companion.link.signing import SigningSession, SigningSetupError
 from companion.link.timesync import BootClock
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks the wire protocol from this
@@ -93,7 +94,8 @@ class MavlinkLink:
 
     Interface shared with ``FakeLink``: ``open()``, ``close()``, ``poll(timeout_s)``,
     ``send_command_long``, ``send_velocity_ned``, ``send_statustext``,
-    ``send_named_value_float``, ``connected``, ``autopilot_kind``, ``system_status`` (our
+    ``send_named_value_float``, ``send_mission`` (the mission protocol's client messages),
+    ``connected``, ``autopilot_kind``, ``system_status`` (our
     HEARTBEAT's MAV_STATE), ``counters``.
     """
 
@@ -133,6 +135,7 @@ class MavlinkLink:
         self._next_address_log_s = -math.inf
         self._reader: Callable[[mavutil.mavfile], list | None] = self._read_stream
         self._scan_codec: tuple[Callable, Callable, type[Exception]] | None = None
+        self._signing: SigningSession | None = None
 
     # ----------------------------------------------------------------- connection
     @property
@@ -147,7 +150,9 @@ class MavlinkLink:
         return self.autopilot_sysid if self._identified and self.autopilot_sysid else 1
 
     def open(self) -> None:
-        """Open the port; LinkError with the reason when it cannot be opened."""
+        """Open the port; LinkError with the reason when it cannot be opened (or the signing
+        key cannot be used)."""
+        self._start_signing()
         try:
             self._conn = self._make_connection()
         except ImportError as exc:
@@ -159,6 +164,21 @@ class MavlinkLink:
             raise LinkError(f"cannot open {self.params.url}: {exc}") from exc
         log.info("link open url=%s our_compid=%d", self.params.url, self.params.our_compid)
         self._next_heartbeat_s = -math.inf
+
+    def _start_signing(self) -> None:
+        """Load the key and the persisted timestamp once (connection.signing)."""
+        if self._signing is not None or not self.params.signing.enabled:
+            return
+        try:
+            self._signing = SigningSession(self.params.signing, self.counters,
+                                           clock=self._clock)
+        except SigningSetupError as exc:
+            raise LinkError(f"connection.signing: {exc}") from None
+
+    @property
+    def signing(self) -> SigningSession | None:
+        """The signing state (key, timestamp, verifier), None without a key."""
+        return self._signing
 
     def _make_connection(self) -> mavutil.mavfile:
         serial = parse_serial_url(self.params.url)
@@ -184,6 +204,8 @@ class MavlinkLink:
             conn = mavutil.mavlink_connection(self.params.url, **kwargs)
         conn.WIRE_PROTOCOL_VERSION = "2.0"
         conn.mav.robust_parsing = True
+        if self._signing is not None:
+            self._signing.attach(conn)
         if isinstance(conn, mavutil.mavudp):
             self._reader = self._read_datagram
         elif isinstance(conn, mavutil.mavtcp):
@@ -193,6 +215,8 @@ class MavlinkLink:
         return conn
 
     def close(self) -> None:
+        if self._signing is not None:
+            self._signing.close()
         if self._conn is not None:
             try:
                 self._conn.close()
@@ -266,6 +290,8 @@ class MavlinkLink:
             self._set_connected(
                 False, f"no heartbeat for {self.params.link_timeout_s:g} s", out
             )
+        if self._signing is not None:
+            self._signing.tick()
         self._request_home(now)
         self._poll_heartbeat(now)
         if self._conn is not None and now >= self._next_heartbeat_s:
@@ -420,6 +446,8 @@ class MavlinkLink:
         if mtype == "BAD_DATA":
             self.counters["bad_data"] += 1
             return
+        if self._signing is not None and not self._signing.accept(msg):
+            return  # unsigned (require_signed), wrongly signed or replayed: counted
         self.counters["messages"] += 1
         sysid, compid = _source(msg)
         if sysid == self.our_sysid and compid == self.params.our_compid:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import socket
 from dataclasses import dataclass
 from typing import Literal
 
 from companion.config.fields import bounded, check_fields, documented
+from companion.link.signing import SigningParams
 
 _URL_PREFIXES = ("udpin:", "udpout:", "tcp:", "tcpin:")
 _SERIAL_RE = re.compile(r"^(?P<device>(/dev/|COM)[^,]+)(,(?P<baud>\d+))?$")
@@ -71,6 +73,7 @@ class LinkParams:
         (), "udpin only: IP:PORT peers besides the autopilot's own address that may send to us "
         "and receive what we send (a mavlink-router endpoint); empty = the autopilot only",
     )
+    signing: SigningParams = dataclasses.field(default_factory=SigningParams)
     heartbeat_hz: float = bounded(1.0, lo=0.2, hi=10.0, doc="rate of our HEARTBEAT")
     link_timeout_s: float = bounded(
         3.0, lo=0.5, hi=60.0, doc="no autopilot HEARTBEAT for this long = link lost"
