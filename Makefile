@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow test-sitl fuzz lint bench table clean
+.PHONY: demo test test-slow test-sitl fuzz soak lint bench table clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,11 @@ test-sitl: $(STAMP)
 fuzz: $(STAMP)
 	@SCP_FUZZ_SCALE=60 $(PY) -m pytest -q -s tests/fuzz
 
+# 30 minutes of patrol on scp-sim with faults; RSS, CPU, setpoint gaps, planner rate in
+# soak-results/ (soak.json, soak.png); fails unless memory stays flat and setpoints keep coming.
+soak: $(STAMP)
+	@$(PY) -m tests.soak.run_soak --minutes 30 --out soak-results
+
 lint: $(STAMP)
 	@$(PY) -m ruff check .
 
@@ -41,4 +46,4 @@ table: $(STAMP)
 	@$(VENV)/bin/scp-bench table --jobs 2 --out results
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache sitl-results
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache sitl-results soak-results
