@@ -1,10 +1,12 @@
 """``scp-sim``: run the simulated autopilot, make worlds, or proxy a real autopilot.
 
     scp-sim --world forest_b --autopilot px4 --connect udpout:127.0.0.1:14540 [--gcs URL]
-            [--home LAT,LON[,ALT]] [--speed F] [--seed N] [--record FILE] [--boot-time S]
+            [--signing-key FILE] [--home LAT,LON[,ALT]] [--speed F] [--seed N] [--record FILE]
+            [--boot-time S]
             [--duration S] [--lidar-sectors N] [--lidar-fine] [faults ...]
     scp-sim world --random --seed N --out FILE | --show NAME
     scp-sim proxy --world FILE --autopilot-url URL --companion-url URL [--record FILE]
+                  [--signing-key FILE]
     scp-sim calibrate --firmware px4|arducopter --out DIR | --from-csv FILE --out DIR
 
 The only module that prints; wrong flags are argparse errors (exit 2), start-up problems a
@@ -104,6 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="companion link, e.g. udpout:127.0.0.1:14540, udpin:0.0.0.0:14540, "
                         "tcp:127.0.0.1:5760")
     p.add_argument("--gcs", metavar="URL", help="ground-station / pilot link (like SITL 14550)")
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing key (64 hex digits, mode 0600): sign everything "
+                   "and drop unsigned or wrongly signed frames, as a keyed ArduPilot does "
+                   "(without it, a SETUP_SIGNING installs a key on the ardupilot personality)")
     p.add_argument("--speed", type=_positive, default=1.0,
                    help="sim time runs FACTOR x wall time (default 1)")
     p.add_argument("--seed", type=int, default=0, help="random seed (LiDAR noise, faults)")
@@ -146,6 +152,10 @@ def _add_proxy_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--autopilot-url", required=True, metavar="URL")
     q.add_argument("--companion-url", required=True, metavar="URL")
     q.add_argument("--record", metavar="FILE")
+    q.add_argument("--signing-key", metavar="FILE",
+                   help="signing key of the autopilot (64 hex digits, mode 0600): the scans "
+                   "the proxy adds are signed with it, and frames from the companion that are "
+                   "not validly signed are dropped before they reach the autopilot")
     q.add_argument("--lidar-sectors", type=_sectors, default=72)
     q.add_argument("--lidar-fine", action="store_true")
     q.add_argument("--lidar-rate", type=_positive, default=10.0, metavar="HZ")
@@ -206,6 +216,14 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                         strict=False))
         ap_params = dataclasses.replace(ap_params, **home)
     autopilot = Px4(ap_params, sim) if px4 else ArduPilot(ap_params, sim)
+    signing = None
+    if args.signing_key:
+        from sim_bridge.mavlink.signing import AutopilotSigning, SigningKeyError, load_key
+        try:
+            signing = AutopilotSigning(load_key(args.signing_key), autopilot.name)
+        except SigningKeyError as exc:
+            print(f"scp-sim: {exc}", file=sys.stderr)
+            return 1
     try:
         links = [Link("companion", open_link(args.connect))]
         if args.gcs:
@@ -216,11 +234,12 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     bridge = Bridge(sim, autopilot, links,
                     BridgeParams(speed=args.speed, lidar_rate_hz=args.lidar_rate,
                                  lidar_sectors=args.lidar_sectors, lidar_fine=args.lidar_fine),
-                    Faults(faults_p, np.random.default_rng(args.seed + 1)))
+                    Faults(faults_p, np.random.default_rng(args.seed + 1)), signing=signing)
     install_stop(bridge.stop)
-    log.info("scp-sim world=%s autopilot=%s connect=%s gcs=%s boot_time_s=%.1f faults=%s",
-             world.name, args.autopilot, args.connect, args.gcs, ap_params.boot_time_s,
-             faults_p if faults_p.any else "none")
+    log.info("scp-sim world=%s autopilot=%s connect=%s gcs=%s boot_time_s=%.1f faults=%s "
+             "signing=%s", world.name, args.autopilot, args.connect, args.gcs,
+             ap_params.boot_time_s, faults_p if faults_p.any else "none",
+             "on" if signing else "off")
     try:
         bridge.run(args.duration)
     finally:

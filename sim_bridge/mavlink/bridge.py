@@ -30,6 +30,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim_bridge.mavlink import inbound, telemetry
 from sim_bridge.mavlink.autopilot import Autopilot, Reply
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.mavlink.signing import AutopilotSigning
 from sim_bridge.physics.faults import Faults
 from sim_bridge.physics.sim import Simulation
 
@@ -112,14 +113,18 @@ class Bridge:
     """Runs a Simulation behind an autopilot personality on one or more MAVLink links."""
 
     def __init__(self, sim: Simulation, autopilot: Autopilot, links: list[Link],
-                 params: BridgeParams, faults: Faults) -> None:
+                 params: BridgeParams, faults: Faults,
+                 signing: AutopilotSigning | None = None) -> None:
         if not links:
             raise ValueError("the bridge needs at least one link")
+        self.signing: AutopilotSigning | None = None
         self.sim = sim
         self.autopilot = autopilot
         self.links = links
         self.params = params
         self.faults = faults
+        if signing is not None:
+            self._sign_with(signing)
         self._next_due: dict[int, float] = {}
         self._next_scan_s = 0.0
         self._queue: list[tuple[float, int, Link, bytes]] = []
@@ -131,6 +136,41 @@ class Bridge:
 
     def stop(self) -> None:
         self._stop = True
+
+    # ----- signing -----------------------------------------------------------------------
+    def _sign_with(self, signing: AutopilotSigning | None) -> None:
+        """Sign on every link (link id = its index, as ArduPilot uses its channel number)
+        and check what arrives; None turns signing off."""
+        self.signing = signing
+        for i, link in enumerate(self.links):
+            if signing is not None:
+                signing.attach(link.conn.mav, link_id=i)
+            else:
+                link.conn.mav.signing.secret_key = None
+                link.conn.mav.signing.sign_outgoing = False
+
+    def _setup_signing(self, msg: Any) -> None:
+        """SETUP_SIGNING as ArduPilot handles it (GCS_Signing.cpp): refused while armed,
+        otherwise the key and initial timestamp take effect on every link at once; an
+        all-zero key with timestamp 0 turns signing off. PX4 SITL here has no signing: the
+        PX4 personality ignores it."""
+        ap = self.autopilot
+        if ap.name != "ardupilot":
+            ap.ignore("setup_signing_unsupported", "PX4 SITL build has no MAVLink signing")
+            return
+        if ap.armed:
+            ap.statustext(mavlink.MAV_SEVERITY_ERROR, "ERROR: Won't setup signing when armed")
+            return
+        key = bytes(msg.secret_key)
+        if not any(key) and msg.initial_timestamp == 0:
+            self._sign_with(None)
+            log.warning("signing turned off by SETUP_SIGNING")
+            return
+        signing = AutopilotSigning(key, ap.name)
+        signing.timestamp = max(signing.timestamp, msg.initial_timestamp)
+        self._sign_with(signing)
+        log.warning("signing key installed by SETUP_SIGNING from %d/%d",
+                    msg.get_srcSystem(), msg.get_srcComponent())
 
     # ----- sending -----------------------------------------------------------------------
     def _send(self, msg: Any, links: list[Link], now_s: float, now_wall: float) -> None:
@@ -168,6 +208,12 @@ class Bridge:
                 if kind == "BAD_DATA" or kind.startswith("UNKNOWN"):
                     link.bad_data += 1
                     ap.ignore("bad_or_unknown_message", f"link={link.name} type={kind}")
+                    continue
+                if self.signing is not None and not self.signing.accept(msg, link.name):
+                    continue
+                if kind == "SETUP_SIGNING":
+                    self._setup_signing(msg)
+                    self._send_replies(ap.take_pending(), link, now_s, now_wall)
                     continue
                 if self.faults.drop_incoming(now_s):
                     continue
@@ -258,8 +304,9 @@ class Bridge:
                 break
             wall0 = self.step_once(time.monotonic(), wall0)
             time.sleep(self.params.idle_sleep_wall_s)
-        log.info("bridge stopped sim_time_s=%.2f received=%d sent=%d counters=%s",
-                 self.sim.time_s, self.received, self.sent, self.autopilot.counters.by_name)
+        log.info("bridge stopped sim_time_s=%.2f received=%d sent=%d counters=%s signing=%s",
+                 self.sim.time_s, self.received, self.sent, self.autopilot.counters.by_name,
+                 "off" if self.signing is None else dict(self.signing.rejected))
 
     def close(self) -> None:
         for link in self.links:

@@ -8,6 +8,15 @@ companion as OBSTACLE_DISTANCE, from the autopilot's system id and component
 ``scan_compid`` (default 158, MAV_COMP_ID_PERIPHERAL, so the autopilot's own sequence numbers
 are not disturbed), and keeps the same ground-truth FlightRecord as the simulator.
 
+With ``--signing-key`` (the key installed in the autopilot) the proxy is part of the signed
+vehicle: the scans it adds are signed with that key (link id ``scan_link_id``), so a
+companion that requires signed frames takes them as it takes the firmware's own, which pass
+through with their signatures untouched; and frames from the companion's side that are not
+validly signed are dropped (counted) before they reach the autopilot, as a keyed ArduPilot
+drops them on a telemetry port (its SERIAL0, where SITL's proxies usually sit, is channel 0,
+which ArduPilot trusts unsigned). The alternative, a companion that accepts the proxy's
+component unsigned, would let anyone who can reach the companion inject obstacles.
+
 The world is laid out in the autopilot's local NED frame (its EKF origin), so place the
 world's start where the vehicle's local position is at take-off. The proxy runs in real time
 (time_s = wall seconds since start); it needs LOCAL_POSITION_NED and ATTITUDE to flow, which
@@ -31,6 +40,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.mavlink.bridge import Link, open_link
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
+from sim_bridge.mavlink.signing import AutopilotSigning, SigningKeyError, load_key
 from sim_bridge.physics.lidar import LidarParams, cast_scan
 from sim_bridge.physics.record import FlightRecord
 from sim_bridge.physics.world import World, WorldError, load_world
@@ -49,6 +59,7 @@ class ProxyParams:
     lidar_sectors: int = 72
     lidar_fine: bool = False
     scan_compid: int = MAV_COMP_ID_PERIPHERAL
+    scan_link_id: int = 200  # signature link id of the added scans (the firmware uses 0..n)
     vehicle_radius_m: float = 0.3
     goal_radius_m: float = 0.5
     idle_sleep_s: float = 0.001
@@ -64,8 +75,10 @@ class Proxy:
     """Forwards between two links and adds scans cast from ``world``."""
 
     def __init__(self, world: World, autopilot: Link, companion: Link, params: ProxyParams,
-                 lidar: LidarParams, rng: np.random.Generator) -> None:
+                 lidar: LidarParams, rng: np.random.Generator,
+                 signing: AutopilotSigning | None = None) -> None:
         self.world = world
+        self.signing = signing
         self.autopilot = autopilot
         self.companion = companion
         self.params = params
@@ -104,6 +117,8 @@ class Proxy:
                 and msg.autopilot != r.MAV_AUTOPILOT_INVALID):
             self.ap_sysid, self.ap_compid = sysid, compid
             self._mav = r.MAVLink(None, srcSystem=sysid, srcComponent=self.params.scan_compid)
+            if self.signing is not None:
+                self.signing.attach(self._mav, self.params.scan_link_id)
             log.warning("autopilot found sysid=%d compid=%d autopilot=%d", sysid, compid,
                         msg.autopilot)
             self.record.add_event(now_s, "autopilot", f"sysid={sysid} compid={compid}")
@@ -140,6 +155,9 @@ class Proxy:
             if self._forward(msg, self.companion, "to_companion"):
                 self._observe(msg, now_s)
         for msg in self.companion.recv():
+            if self.signing is not None and msg.get_type() != "BAD_DATA" and \
+                    not self.signing.accept(msg, "companion"):
+                continue
             self._forward(msg, self.autopilot, "to_autopilot")
         if now_s >= self._next_scan_s:
             self._next_scan_s = now_s + 1.0 / self.params.lidar_rate_hz
@@ -153,22 +171,27 @@ class Proxy:
                 break
             self.step_once(now_s)
             time.sleep(self.params.idle_sleep_s)
-        log.info("proxy stopped forwarded=%s scans=%d bad=%d", self.forwarded, self.scans_sent,
-                 self.dropped_bad)
+        log.info("proxy stopped forwarded=%s scans=%d bad=%d signing_rejected=%s",
+                 self.forwarded, self.scans_sent, self.dropped_bad,
+                 "off" if self.signing is None else dict(self.signing.rejected))
 
 
 def run_proxy(args: argparse.Namespace) -> int:
     """Entry point of ``scp-sim proxy`` (arguments from sim_bridge.cli)."""
     try:
         world = load_world(args.world)
+        signing = None
+        if getattr(args, "signing_key", None):
+            signing = AutopilotSigning(load_key(args.signing_key))
         ap = Link("autopilot", open_link(args.autopilot_url))
         comp = Link("companion", open_link(args.companion_url))
-    except (WorldError, ValueError) as exc:
+    except (WorldError, SigningKeyError, ValueError) as exc:
         print(f"scp-sim proxy: {exc}", file=sys.stderr)
         return 1
     params = ProxyParams(lidar_rate_hz=args.lidar_rate, lidar_sectors=args.lidar_sectors,
                          lidar_fine=args.lidar_fine)
-    proxy = Proxy(world, ap, comp, params, LidarParams(), np.random.default_rng(args.seed))
+    proxy = Proxy(world, ap, comp, params, LidarParams(), np.random.default_rng(args.seed),
+                  signing)
     install_stop(proxy.stop)
     log.info("proxy world=%s autopilot=%s companion=%s", world.name, args.autopilot_url,
              args.companion_url)
