@@ -137,26 +137,48 @@ scan_frames = st.builds(_scan_frame, st.sampled_from((1, 158, 196, 200)),
 frames = st.one_of(mutated, reencoded, noise, seed_frames, scan_frames)
 
 
+AUTOPILOT_ADDR = ("127.0.0.1", 14580)
+STRANGER_ADDR = ("127.0.0.1", 40000)
+
+
+class QueuePort:
+    """The link's udpin socket with its reads replaced by a queue of (datagram, sender)."""
+
+    def __init__(self, real) -> None:
+        self._real = real
+        self.queue: collections.deque[tuple[bytes, tuple[str, int]]] = collections.deque()
+
+    def recvfrom(self, n: int) -> tuple[bytes, tuple[str, int]]:
+        if not self.queue:
+            raise BlockingIOError
+        return self.queue.popleft()
+
+    def __getattr__(self, name: str):
+        return getattr(self._real, name)
+
+
 class FeedLink:
-    """A MavlinkLink on a real udpin connection whose socket reads are replaced by a queue."""
+    """A MavlinkLink on a real udpin connection whose socket reads come from a queue."""
 
     def __init__(self) -> None:
         self.link = MavlinkLink(LinkParams(url=f"udpin:127.0.0.1:{free_udp_port()}"))
         self.link.open()
-        self.queue: collections.deque[bytes] = collections.deque()
-        self.link._conn.recv = lambda n=None: self.queue.popleft() if self.queue else b""
+        self.port = QueuePort(self.link._conn.port)
+        self.link._conn.port = self.port
 
-    def feed(self, data: bytes) -> list:
+    def feed(self, data: bytes, sender: tuple[str, int] = AUTOPILOT_ADDR) -> list:
         """Poll with one datagram waiting: its events (the link must not raise)."""
-        self.queue.append(data)
+        self.port.queue.append((data, sender))
         events = self.link.poll(0.0)
-        assert not self.queue, "the link left a datagram unread"
+        assert not self.port.queue, "the link left a datagram unread"
         return events
 
     def counted(self) -> int:
         return sum(self.link.counters.values())
 
     def close(self) -> None:
+        self.port.queue.clear()
+        self.link._conn.port = self.port._real
         self.link.close()
 
 
@@ -176,13 +198,13 @@ def feed_link():
 @pytest.mark.skipif(not SEEDS, reason="no seed corpus in tests/fuzz/corpus "
                     "(record it with python -m tests.fuzz.record_corpus)")
 @fuzz_settings(120)
-@given(batch=st.lists(frames, min_size=10, max_size=40))
+@given(batch=st.lists(st.tuples(frames, st.integers(0, 9)), min_size=10, max_size=40))
 def test_link_survives_and_counts_every_frame(feed_link, batch):
-    for data in batch:
+    for data, who in batch:
         before = feed_link.counted()
         leftover = feed_link.link._conn.mav.buf_len()
         t0 = time.monotonic()
-        events = feed_link.feed(data)
+        events = feed_link.feed(data, STRANGER_ADDR if who == 0 else AUTOPILOT_ADDR)
         assert time.monotonic() - t0 < 1.0, "one datagram took over a second"
         # a datagram is counted (a message, bad data, a rejection) when it is read, or, when
         # its bytes stay in the parser, when the next one drops them
