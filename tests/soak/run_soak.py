@@ -118,8 +118,9 @@ class LogTail:
         return gap, plans
 
 
-def run(minutes: float, out: Path) -> dict:
-    """Fly the soak and return its summary (also written to out/soak.json)."""
+def run(minutes: float, out: Path, nice: int = 0) -> dict:
+    """Fly the soak and return its summary (also written to out/soak.json); the daemon at
+    ``nice`` (systemd/scp-companion.service runs it at Nice=-10)."""
     out.mkdir(parents=True, exist_ok=True)
     port = free_udp_port()
     legs = max(4, int(minutes * 60.0 / 15.0))  # more legs than the time allows
@@ -129,8 +130,9 @@ def run(minutes: float, out: Path) -> dict:
         [str(BIN / "scp-sim"), "--world", "forest_b", "--autopilot", "px4", "--connect",
          f"udpout:127.0.0.1:{port}", "--faults", str(faults), "--seed", "1"],
         stdout=subprocess.DEVNULL, stderr=(out / "sim.log").open("w"))
+    niced = ["nice", "-n", str(nice)] if nice else []
     daemon = subprocess.Popen(
-        [str(BIN / "scp-companion"), "run", "--config", str(mission), "--log-dir",
+        [*niced, str(BIN / "scp-companion"), "run", "--config", str(mission), "--log-dir",
          str(out / "logs"), "--summary-json", str(out / "summary.json")],
         stdout=subprocess.DEVNULL, stderr=(out / "daemon.log").open("w"))
     sampler, tail = ProcSampler(daemon.pid), LogTail(out / "logs")
@@ -168,6 +170,7 @@ def summarize(series: list[dict], rc: int, out: Path, minutes: float) -> dict:
     logs = sorted((out / "logs").glob("flight-*"))
     summary = {
         "minutes": minutes, "seconds_sampled": len(series), "exit_code": rc,
+        "load_average": os.getloadavg(),
         "rss_start_mb": warm[0] if warm else None, "rss_end_mb": warm[-1] if warm else None,
         "rss_growth_mb": round(warm[-1] - warm[0], 2) if warm else None,
         "rss_max_mb": max(s["rss_mb"] for s in series) if series else None,
@@ -228,11 +231,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=30.0)
     parser.add_argument("--out", type=Path, default=Path("soak-results"))
+    parser.add_argument("--nice", type=int, default=0,
+                        help="run the daemon at this niceness (the systemd unit: -10; < 0 needs "
+                             "root)")
     args = parser.parse_args()
     if args.minutes <= 0:
         print(f"run_soak: --minutes must be > 0, got {args.minutes}")
         return 2
-    summary = run(args.minutes, args.out)
+    summary = run(args.minutes, args.out, args.nice)
     plot(args.out)
     print(json.dumps(summary, indent=1))
     return 0 if all(v == "PASS" for v in summary["checks"].values()) else 1
