@@ -287,10 +287,13 @@ def start_px4(workdir: Path, sitl_dir: Path | None = None,
 
 def start_arducopter(workdir: Path, port: int, instance: int = 0,
                      params: Mapping[str, float] | None = None,
-                     sitl_dir: Path | None = None, gcs_port: int | None = None) -> Firmware:
+                     sitl_dir: Path | None = None, gcs_port: int | None = None,
+                     serial_ports: Mapping[int, int] | None = None) -> Firmware:
     """ArduCopter SITL sending to udp 127.0.0.1:port (listen with udpin there); params are
     written to a defaults file loaded after copter.parm. gcs_port: SERIAL1 (MAVLink 2 in
-    SITL) sends to that port too, a second link for a ground station (``gcs_url``)."""
+    SITL) sends to that port too, a second link for a ground station (``gcs_url``).
+    serial_ports: more links, {serial number: UDP port} (SERIAL2 is MAVLink 2 in SITL too;
+    serial n is MAVLink channel n when 0..n all carry MAVLink)."""
     sitl = _sitl_dir(sitl_dir)
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
@@ -298,6 +301,8 @@ def start_arducopter(workdir: Path, port: int, instance: int = 0,
             "--serial0", f"udpclient:127.0.0.1:{port}"]
     if gcs_port is not None:
         argv += ["--serial1", f"udpclient:127.0.0.1:{gcs_port}"]
+    for serial, udp_port in (serial_ports or {}).items():
+        argv += [f"--serial{serial}", f"udpclient:127.0.0.1:{udp_port}"]
     if params:
         extra = workdir / "extra.parm"
         extra.write_text("".join(f"{k} {v}\n" for k, v in params.items()))
