@@ -284,8 +284,42 @@ def probe_px4(tmp: Path) -> dict[str, Any]:
         f["wrong_key_acked"] = _acked(conn, lambda: _request(conn))
         _sign(conn, key, unix_to_ticks(time.time()))
         f["right_key_acked"] = _acked(conn, lambda: _request(conn))
-        f["mavlink_folder"] = sorted(p.name for p in (tmp / "firmware").rglob("*mavlink*"))
+        conn.close()
+        for require in (False, True):
+            f[f"daemon_link_require_signed_{str(require).lower()}"] = _px4_link(
+                firmware, tmp, require)
     return f
+
+
+def _px4_link(firmware: fw.Firmware, tmp: Path, require_signed: bool) -> dict[str, Any]:
+    """The daemon's link with a key on PX4's onboard port for 3 s: connected or not, odometry,
+    the ACK of a signed command, and the signing counters."""
+    from companion.link import LinkParams, MavlinkLink
+    from companion.link import events as ev
+    from companion.link.signing import SigningParams
+
+    key_file = _key_file(tmp / f"px4-{require_signed}.key", os.urandom(32))
+    params = LinkParams(url=fw.PX4_ONBOARD_URL, signing=SigningParams(
+        key_file=str(key_file), require_signed=require_signed,
+        timestamp_file=str(tmp / f"px4-{require_signed}.ts")))
+    with firmware.sockets():
+        link = MavlinkLink(params)
+        link.open()
+    kinds: Counter = Counter()
+    try:
+        deadline = time.monotonic() + 3.0
+        asked = False
+        while time.monotonic() < deadline:
+            for e in link.poll(0.05):
+                kinds[type(e).__name__] += 1
+            if link.connected and not asked:
+                asked = link.send_command_long(mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                               (AUTOPILOT_VERSION,))
+    finally:
+        link.close()
+    return {"connected": link.connected, "odometry": kinds[ev.Odometry.__name__],
+            "acks": kinds[ev.CommandAck.__name__],
+            "counters": {k: v for k, v in link.counters.items() if "signing" in k}}
 
 
 def main(argv: list[str]) -> int:

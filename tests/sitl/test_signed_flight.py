@@ -53,3 +53,8 @@ def test_px4_sitl_neither_signs_nor_checks(tmp_path):
     print("SITL_SIGNING_PX4 " + json.dumps(facts))
     assert facts["before_key"]["signed"] == 0 and facts["after_key"]["signed"] == 0, facts
     assert facts["unsigned_acked"] and facts["wrong_key_acked"] and facts["right_key_acked"]
+    # what works: the daemon signs (PX4 does not check) and takes PX4's unsigned frames;
+    # require_signed would drop every one of them
+    lax, strict = (facts[f"daemon_link_require_signed_{v}"] for v in ("false", "true"))
+    assert lax["connected"] and lax["odometry"] > 10 and lax["acks"] >= 1, lax
+    assert not strict["connected"] and strict["counters"]["rejected_signing_unsigned"] > 100
