@@ -32,7 +32,7 @@ from companion.gcs import GcsReporter
 from companion.link import events as ev
 from companion.mission.download import MissionWatch
 from companion.mission.geo import GeoAnchor, projection_for
-from companion.mission.items import MissionRefused, mission_from_items
+from companion.mission.items import EmptyMission, MissionRefused, mission_from_items
 from companion.mission.waypoints import WaypointParams, WaypointTracker
 from companion.perception import (
     ObstacleScan,
@@ -655,11 +655,19 @@ class Daemon:
 
     def _use_autopilot_mission(self, items: list, now_s: float) -> None:
         """Turn the downloaded items into the waypoint list and fly it from its first
-        waypoint; at start a mission with an item we do not fly is refused (FAILED, exit 2),
-        in flight such a re-upload is refused and the mission flown so far goes on."""
+        waypoint; at start a mission with an item we do not fly is refused (FAILED, exit 2)
+        and an empty one waited for, in flight such a re-upload is refused and the mission
+        flown so far goes on."""
         first = self.mission is None
         try:
             am = mission_from_items(items, self.autopilot.kind if self.autopilot else None)
+        except EmptyMission as exc:
+            if first:  # the pilot has not uploaded yet: wait (WAIT_DATA) for the upload
+                log.warning("%s: waiting for an upload", exc)
+                return
+            self.gcs.text("mission refused: the new mission is empty", 2)
+            log.error("re-uploaded mission refused: %s (keeping the mission being flown)", exc)
+            return
         except MissionRefused as exc:
             text = f"mission refused: {exc}"
             log.error("%s%s", text, "" if first else " (keeping the mission being flown)")

@@ -33,6 +33,10 @@ class MissionRefused(ValueError):  # noqa: N818 (a refusal, not a fault of ours)
     """The autopilot's mission holds an item the daemon does not fly; the message names it."""
 
 
+class EmptyMission(MissionRefused):
+    """The autopilot holds no waypoint (yet): at start the daemon waits for an upload."""
+
+
 @dataclass(frozen=True)
 class AutopilotMission:
     """What the items mean here: waypoints in order and what happens after the last."""
@@ -110,6 +114,6 @@ def mission_from_items(items: Sequence[ev.MissionItem], autopilot_kind: str | No
             raise _refuse(item, "not flown by the companion (NAV_WAYPOINT, NAV_TAKEOFF, "
                           "NAV_LAND, NAV_RETURN_TO_LAUNCH only)")
     if not waypoints:
-        raise MissionRefused("the autopilot's mission has no NAV_WAYPOINT"
+        raise EmptyMission("the autopilot's mission has no NAV_WAYPOINT"
                              + (" (item 0 is home)" if first else ""))
     return AutopilotMission(tuple(waypoints), on_arrival, first)

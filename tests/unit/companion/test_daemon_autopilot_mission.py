@@ -114,3 +114,20 @@ def test_no_answer_fails_safe_with_a_clear_reason():
     assert d.state is State.FAILED and d.exit_reason == "mission_rejected"
     assert any(t.startswith("scp: mission download failed: no MISSION_COU")
                for t in texts(rig)), texts(rig)
+
+
+def test_an_empty_mission_is_waited_for_until_the_pilot_uploads():
+    rig, ap = rig_with([])
+    rig.link.inject(ev.MissionCurrent(rig.clock.t, 0, 65535, 0))  # PX4: empty
+    for i in range(400):
+        ap.answer()
+        d = rig.step()
+        if i == 100:
+            assert d.state is State.WAIT_DATA and rig.daemon.mission is None
+            ap.items = [wp_item(0, 3.0, 0.0)]
+            rig.link.inject(ev.MissionCurrent(rig.clock.t, 0, 1, 7))  # the upload
+        if rig.daemon.mission is not None:
+            break
+    assert rig.daemon.mission is not None and rig.daemon.mission.total == 1
+    assert "scp: mission from autopilot: 1 wp" in texts(rig)
+    assert not any("refused" in t or "FAILED" in t for t in texts(rig)), texts(rig)

@@ -127,7 +127,7 @@ def test_items_to_waypoints_px4_and_ardupilot_home():
     ([item(0, command=21), item(1)], "item 0 NAV_LAND: only as the last item"),
     ([item(0), item(1, command=22)], "item 1 NAV_TAKEOFF: a takeoff after the first"),
     ([item(0, alt=900.0)], "item 0 NAV_WAYPOINT: alt_m must be in"),
-    ([], "the autopilot's mission has no NAV_WAYPOINT"),
+    ([], "the autopilot's mission has no NAV_WAYPOINT"),  # EmptyMission, a MissionRefused
 ])
 def test_items_refused_naming_the_item(items, message):
     with pytest.raises(MissionRefused, match=message):
