@@ -30,7 +30,7 @@ def test_signed_flight_on_arducopter_and_a_stranger_is_ignored(tmp_path):
     for serial in (0, 2):
         share = facts[f"after_key_serial{serial}"]
         assert share["frames"] >= 2 and share["signed"] == share["frames"], facts
-        assert set(share["link_ids"]) == {str(serial)}, facts
+        assert set(share["link_ids"]) == {serial}, facts
     # ... ignores unsigned, wrong-key and replayed commands except on channel 0
     assert not facts["unsigned_acked"] and facts["unsigned_acked_serial0"], facts
     assert not facts["wrong_key_acked"] and not facts["replay_acked"], facts
