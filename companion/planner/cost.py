@@ -182,9 +182,12 @@ class TrajectoryCost:
         return (np.asarray(goal_ned_m, dtype=float), self.q, self.r,
                 np.array([p.speed_max_m_s, p.speed_weight_s_m]))
 
-    def kernel_args(self, field: ScanDistanceField, geodesic: GeodesicGoal | None) -> tuple:
-        """The field, cost-term and geodesic arguments of ``kernels.fd_ne_costs``, in order."""
-        return (*field.kernel_grid(), *self._term_args(geodesic))
+    def kernel_args(self, obstacles: ObstacleDistance,
+                    geodesic: GeodesicGoal | None) -> tuple | None:
+        """The obstacle, cost-term and geodesic arguments of ``kernels.fd_ne_costs``, in
+        order; None for an obstacle model the kernels do not read."""
+        grids = _obstacle_args(obstacles)
+        return None if grids is None else (*grids, *self._term_args(geodesic))
 
     def _term_args(self, geodesic: GeodesicGoal | None) -> tuple:
         """(cost_terms, gcoef, g_grid, q_h) as the kernels take them."""

@@ -84,11 +84,13 @@ CHUNK_STEPS = 32  # states per bounding box when culling cylinders (fastest of 8
 
 
 @njit(cache=True, inline="always")
-def _cylinder_candidates(north, east, cylinders, cand):
-    """The cylinders that can be nearest to some point of north, east (C,): those whose
-    distance from the points' bounding box is at most the smallest farthest-corner distance
-    (an upper bound of every point's nearest distance). Their indices go to cand[:m]; m."""
-    lo_n, hi_n, lo_e, hi_e = north.min(), north.max(), east.min(), east.max()
+def _cylinder_candidates(north, east, cylinders, cand, margin=0.0):
+    """The cylinders that can be nearest to some point of north, east (C,) or within
+    ``margin`` of one: those whose distance from the (so grown) bounding box is at most the
+    smallest farthest-corner distance (an upper bound of every such point's nearest
+    distance). Their indices go to cand[:m]; m."""
+    lo_n, hi_n = north.min() - margin, north.max() + margin
+    lo_e, hi_e = east.min() - margin, east.max() + margin
     bound = np.inf
     for c in range(cylinders.shape[0]):
         fn = max(abs(cylinders[c, 0] - lo_n), abs(cylinders[c, 0] - hi_n))
@@ -307,15 +309,17 @@ def analytic_gradient(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, 
 
 
 @njit(cache=True, nogil=True)
-def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_grid, q_h):
+def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef, g_grid,
+                q_h):
     """Change of the distance terms (and, with a geodesic grid, of Q_h sum_t geo^2) when
     every state of sample k moves by hG[m] north (axis 0) or east (axis 1): (K, M, 2).
 
     north, east (K, T): predicted states pos[:, 1:]; hG (M, T); fcoef (nx*ny, 4) float32,
-    f_shape (nx, ny), f_grid (origin_n, origin_e, inv_res, res); cost_terms (w_d, min_d,
-    collision_d, collision_cost); gcoef (n*n, 4) with g_grid (n, origin_n, origin_e, inv_res,
-    res), or an empty gcoef for no geodesic term. A move that stays inside its cell changes a
-    bilinear value by move x slope (exactly, up to rounding); one that leaves it is looked up.
+    f_shape (nx, ny), f_grid (origin_n, origin_e, inv_res, res), or an empty fcoef and the
+    exact ``cylinders`` (N, 3) as ``batch_costs``; cost_terms (w_d, min_d, collision_d,
+    collision_cost); gcoef (n*n, 4) with g_grid (n, origin_n, origin_e, inv_res, res), or an
+    empty gcoef for no geodesic term. On the field, a move that stays inside its cell changes
+    a bilinear value by move x slope (exactly, up to rounding); one that leaves it is looked up.
     """
     K, T = north.shape
     M = hG.shape[0]
@@ -328,53 +332,71 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cost_terms, gcoef, g_gr
     gn_ = int(g_grid[0]) if geo else 2
     g_top = gn_ - 1.0
     g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
+    field = fcoef.shape[0] > 0
+    reach = np.abs(hG).max() if hG.size else 0.0  # the farthest any move goes
+    cand = np.empty(cylinders.shape[0], dtype=np.int64)
+    m_c = 0
     out = np.zeros((K, M, 2))
     acc = np.zeros((M, 2))
     for k in range(K):
         acc[:] = 0.0
-        for t in range(T):
-            n0, e0 = north[k, t], east[k, t]
-            d, fn, fe, sn, se, inside = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on,
-                                                  f_oe, f_inv, f_res, n0, e0)
-            base = _obstacle_term(d, w_d, min_d, col_d, col_c)
-            g = gfn = gfe = gsn = gse = 0.0
-            g_inside = False
-            if geo:
-                g, gfn, gfe, gsn, gse, g_inside = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2,
-                                                            gn_ - 2, g_on, g_oe, g_inv, g_res,
-                                                            n0, e0)
-                base += q_h * g * g
-            for m in range(M):
-                move = hG[m, t]
-                # north
-                if inside and 0.0 < fn + move * f_inv < 1.0:
-                    d1 = d + move * sn
+        for t0 in range(0, T, CHUNK_STEPS):
+            t1 = min(t0 + CHUNK_STEPS, T)
+            if not field:
+                m_c = _cylinder_candidates(north[k, t0:t1], east[k, t0:t1], cylinders, cand,
+                                           reach)
+            for t in range(t0, t1):
+                n0, e0 = north[k, t], east[k, t]
+                if field:
+                    d, fn, fe, sn, se, inside = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj,
+                                                          f_on, f_oe, f_inv, f_res, n0, e0)
                 else:
-                    d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res,
-                                   n0 + move, e0)[0]
-                s_n = _obstacle_term(d1, w_d, min_d, col_d, col_c)
-                # east
-                if inside and 0.0 < fe + move * f_inv < 1.0:
-                    d1 = d + move * se
-                else:
-                    d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv, f_res,
-                                   n0, e0 + move)[0]
-                s_e = _obstacle_term(d1, w_d, min_d, col_d, col_c)
+                    d = _nearest_cylinder(n0, e0, cylinders, cand, m_c)
+                    fn = fe = sn = se = 0.0
+                    inside = False
+                base = _obstacle_term(d, w_d, min_d, col_d, col_c)
+                g = gfn = gfe = gsn = gse = 0.0
+                g_inside = False
                 if geo:
-                    if g_inside and 0.0 < gfn + move * g_inv < 1.0:
-                        g1 = g + move * gsn
+                    g, gfn, gfe, gsn, gse, g_inside = _bilinear(gcoef, gn_, g_top, g_top,
+                                                                gn_ - 2, gn_ - 2, g_on, g_oe,
+                                                                g_inv, g_res, n0, e0)
+                    base += q_h * g * g
+                for m in range(M):
+                    move = hG[m, t]
+                    # north
+                    if not field:
+                        d1 = _nearest_cylinder(n0 + move, e0, cylinders, cand, m_c)
+                    elif inside and 0.0 < fn + move * f_inv < 1.0:
+                        d1 = d + move * sn
                     else:
-                        g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe,
-                                       g_inv, g_res, n0 + move, e0)[0]
-                    s_n += q_h * g1 * g1
-                    if g_inside and 0.0 < gfe + move * g_inv < 1.0:
-                        g1 = g + move * gse
+                        d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
+                                       f_res, n0 + move, e0)[0]
+                    s_n = _obstacle_term(d1, w_d, min_d, col_d, col_c)
+                    # east
+                    if not field:
+                        d1 = _nearest_cylinder(n0, e0 + move, cylinders, cand, m_c)
+                    elif inside and 0.0 < fe + move * f_inv < 1.0:
+                        d1 = d + move * se
                     else:
-                        g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe,
-                                       g_inv, g_res, n0, e0 + move)[0]
-                    s_e += q_h * g1 * g1
-                acc[m, 0] += s_n - base
-                acc[m, 1] += s_e - base
+                        d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
+                                       f_res, n0, e0 + move)[0]
+                    s_e = _obstacle_term(d1, w_d, min_d, col_d, col_c)
+                    if geo:
+                        if g_inside and 0.0 < gfn + move * g_inv < 1.0:
+                            g1 = g + move * gsn
+                        else:
+                            g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on,
+                                           g_oe, g_inv, g_res, n0 + move, e0)[0]
+                        s_n += q_h * g1 * g1
+                        if g_inside and 0.0 < gfe + move * g_inv < 1.0:
+                            g1 = g + move * gse
+                        else:
+                            g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on,
+                                           g_oe, g_inv, g_res, n0, e0 + move)[0]
+                        s_e += q_h * g1 * g1
+                    acc[m, 0] += s_n - base
+                    acc[m, 1] += s_e - base
         out[k] = acc
     return out
 
@@ -426,7 +448,7 @@ def warm_up() -> None:
     pts = np.zeros((1, 2))
     fcoef = np.zeros((4, 4), dtype=np.float32)
     fd_ne_costs(pts, pts, np.zeros((1, 2)), fcoef, np.array([2, 2], dtype=np.int64),
-                np.array([0.0, 0.0, 1.0, 1.0]), np.ones(4), np.zeros((4, 4)),
+                np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
     batch_costs(np.zeros((1, 2, 3)), np.zeros((1, 1, 3)), fcoef, np.array([2, 2], dtype=np.int64),
                 np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),

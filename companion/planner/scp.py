@@ -12,7 +12,7 @@ import numpy as np
 
 from companion.planner.kernels import fd_ne_costs, fd_state_costs
 from companion.planner.mppi import MppiPlanner, Samples, StepContext
-from companion.planner.obstacles import ScanDistanceField, distance_ne
+from companion.planner.obstacles import distance_ne
 from companion.planner.params import PlannerConfig
 from companion.planner.spline import knot_times_s, spline_matrix
 from companion.planner.svgd import grad_log_likelihood, svgd_direction
@@ -104,12 +104,14 @@ class ScpSvgdPlanner(ScpPlanner):
     ) -> np.ndarray:
         """Change of the distance terms and the geodesic's horizontal term, (K, M, 2), when
         every state moves by hG (M, T) north ([..., 0]) or east ([..., 1]). On the scan
-        field one compiled pass (``kernels.fd_ne_costs``); on any other obstacle model numpy."""
+        field and exact cylinders one compiled pass (``kernels.fd_ne_costs``); on any other
+        obstacle model numpy."""
         cost, geo = self._cost, ctx.geodesic
-        if isinstance(ctx.obstacles, ScanDistanceField):
+        args = cost.kernel_args(ctx.obstacles, geo)
+        if args is not None:
             return fd_ne_costs(np.ascontiguousarray(pos[:, 1:, 0]),
                                np.ascontiguousarray(pos[:, 1:, 1]), np.ascontiguousarray(hG),
-                               *cost.kernel_args(ctx.obstacles, geo))
+                               *args)
         north, east = pos[:, None, 1:, 0], pos[:, None, 1:, 1]  # (K, 1, T)
         base = cost.obstacle_part(d)[:, None]  # (K, 1)
         out = np.empty((len(pos), len(hG), 2))

@@ -66,6 +66,27 @@ def test_fused_numeric_gradient_matches_numpy(rng, geodesic):
     np.testing.assert_allclose(fused, generic, rtol=1e-9, atol=1e-7)
 
 
+@pytest.mark.parametrize("count", [0, 40])
+def test_fused_numeric_gradient_on_cylinders_matches_numpy(rng, count):
+    cylinders = CylinderDistance(np.column_stack([rng.uniform(-15.0, 15.0, size=(count, 2)),
+                                                  rng.uniform(0.2, 0.8, size=count)]))
+    planner = make_planner(PlannerConfig(), np.random.default_rng(0))
+    geo = GeodesicGoal.build(_forest_field(rng), GOAL_NED_M, np.zeros(2), planner._cost.q, 0.5,
+                             15.0, 0.25, 4.0, 0.5)
+    K, T, M = 30, 150, 4
+    pos = np.zeros((K, T + 1, 3))
+    pos[:, 1:, :2] = np.cumsum(rng.normal(0.0, 0.3, size=(K, T, 2)), axis=1)  # walks
+    hG = 0.05 * rng.uniform(-1.0, 1.0, size=(M, T))
+    d = planner._cost.distances(pos, cylinders)
+    if count:
+        assert (d <= planner.cost_params.collision_distance_m).any()
+    ctx = StepContext(np.zeros((T + 1, 3)), GOAL_NED_M, cylinders, geo)
+    fused = planner._moved_ne_costs(ctx, pos, hG, d)
+    generic = planner._moved_ne_costs(
+        StepContext(np.zeros((T + 1, 3)), GOAL_NED_M, Generic(cylinders), geo), pos, hG, d)
+    np.testing.assert_allclose(fused, generic, rtol=1e-9, atol=1e-9 * np.abs(generic).max())
+
+
 @pytest.mark.parametrize("geodesic", [True, False])
 def test_fused_batch_score_matches_numpy(rng, geodesic):
     field = _forest_field(rng)
