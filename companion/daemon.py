@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+import gc
 import logging
 import math
 import statistics
@@ -825,6 +826,11 @@ class Daemon:
         period = 1.0 / self.params.rates.setpoint_hz
         t0 = time.perf_counter()
         warm_up()  # before the first tick: compiling must not hold up a setpoint
+        # what start-up made (modules, compiled kernels: ~150,000 objects) is never garbage:
+        # frozen, a full collection skips it (160-220 ms here, every thread stopped, against
+        # 0.2 ms), so the collector cannot hold up a setpoint either
+        gc.collect()
+        gc.freeze()
         log.info("planner kernels ready in %.2f s", time.perf_counter() - t0)
         start = self.clock()
         next_tick = start
