@@ -55,6 +55,10 @@ supervisor:
                                   # above the start with avoidance, then land, like RTL)
   reengage_after_pilot: false     # never take control back from the pilot
   reengage_after_link_loss: false
+  # false: found airborne in OFFBOARD/GUIDED at start (ArduPilot stays in GUIDED after a run
+  # of ours that was killed; systemd restarts it 3 s later), we fly only once you select the
+  # mode again. true would take that vehicle over at once.
+  fly_if_offboard_at_start: false
   limits:
     speed_max_m_s: 1.5            # hard clamp on every setpoint, whatever the planner says
     vertical_speed_max_m_s: 0.5

@@ -174,6 +174,11 @@ class SupervisorParams:
     reengage_after_link_loss: bool = documented(
         False, "engage again when the link returns after a link loss"
     )
+    fly_if_offboard_at_start: bool = documented(
+        True, "airborne and already in OFFBOARD / GUIDED when we start: fly at once (true), or "
+        "wait for the pilot to select that mode again (false: a daemon restarted after a crash "
+        "never takes over the GUIDED its killed run left on ArduPilot)"
+    )
     limits: LimitParams = field(default_factory=LimitParams)
 
     def __post_init__(self) -> None:
@@ -253,6 +258,7 @@ class Supervisor:
         self._transition: Transition | None = None
         self._requests: list[Request] = []
         self._pilot_waiting = False
+        self._stale_offboard = False  # OFFBOARD found at start: not ours until selected again
         self._has_engaged = False  # once we commanded, never arm or take off again
         self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
@@ -454,7 +460,9 @@ class Supervisor:
                 return self._s_flying(obs)
             return Setpoint.NONE
         if obs.armed and obs.in_air:
-            if obs.mode is Mode.OFFBOARD:
+            if obs.mode is Mode.OFFBOARD and (
+                self._has_engaged or self.params.fly_if_offboard_at_start
+            ):
                 self._go(obs, State.FLYING, "already_offboard", **ctx)
                 return self._s_flying(obs)
             if self._has_engaged:
@@ -463,7 +471,9 @@ class Supervisor:
                 self._go(obs, State.PRESTREAM, "reengage", mode=obs.mode.value, **ctx)
                 self._engage_modes = _ENGAGE_MODES | {obs.mode}
                 return Setpoint.NONE
-            # airborne in a pilot mode and not by our takeoff: never grab it
+            # airborne in a pilot mode and not by our takeoff: never grab it. Found in OFFBOARD /
+            # GUIDED (fly_if_offboard_at_start false), it is ours once selected again.
+            self._stale_offboard = obs.mode is Mode.OFFBOARD
             self._go(obs, State.WAIT_OFFBOARD, "airborne_not_ours", mode=obs.mode.value, **ctx)
             return self._s_wait_offboard(obs)
         elif self._has_engaged:
@@ -488,6 +498,10 @@ class Supervisor:
         Zero velocity is streamed while armed in the air: PX4 accepts a switch to OFFBOARD
         only while setpoints arrive, and both autopilots ignore them in any other mode.
         """
+        if obs.mode is not Mode.OFFBOARD:
+            self._stale_offboard = False
+        elif self._stale_offboard:
+            return Setpoint.NONE  # in OFFBOARD since before we started: not ours, send nothing
         if obs.mode is Mode.OFFBOARD and obs.armed and obs.in_air and self._data_fresh(obs):
             self._go(obs, State.FLYING, "pilot_selected_offboard")
             return self._s_flying(obs)
