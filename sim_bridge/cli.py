@@ -140,6 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--odom-freeze", type=_window, metavar="AT:DUR")
     f.add_argument("--nan-burst", type=_window, metavar="AT:DUR")
     f.add_argument("--link-drop", type=_window, metavar="AT:DUR")
+    f.add_argument("--pos-jump", type=_window, metavar="AT:METRES",
+                   help="estimator reset: reported north position steps by METRES at AT")
     _add_common(p)
     return p
 
@@ -172,10 +174,11 @@ def _fault_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         if getattr(args, flag) is not None:
             over[key] = getattr(args, flag)
     for flag, prefix in (("odom_freeze", "odom_freeze"), ("nan_burst", "nan"),
-                         ("link_drop", "link_drop")):
+                         ("link_drop", "link_drop"), ("pos_jump", "pos_jump")):
         win = getattr(args, flag)
         if win is not None:
-            over[f"{prefix}_at_s"], over[f"{prefix}_s"] = win
+            size = "pos_jump_m" if flag == "pos_jump" else f"{prefix}_s"
+            over[f"{prefix}_at_s"], over[size] = win
     try:
         return FaultParams(**over)
     except ValueError as exc:

@@ -11,6 +11,12 @@ Windows are ``[at_s, at_s + duration_s)``; a duration of 0 disables the fault.
   (same values, same timestamps).
 - ``nan_at_s`` / ``nan_s``: odometry messages carry NaN positions and velocities.
 - ``link_drop_at_s`` / ``link_drop_s``: nothing goes out and everything coming in is lost.
+- ``pos_jump_at_s`` / ``pos_jump_m``: an estimator reset (ArduPilot's EKF reset or lane
+  switch, PX4's ``xy_reset_counter``): from ``pos_jump_at_s`` on, the reported north position
+  (LOCAL_POSITION_NED.x, ODOMETRY.x) is ``pos_jump_m`` larger than the true one, and ODOMETRY's
+  ``reset_counter`` is 1 instead of 0 (PX4 sends it there, from vehicle_odometry's
+  reset_counter; ArduPilot's LOCAL_POSITION_NED has no such field and announces nothing). The
+  vehicle itself does not move.
 """
 
 from __future__ import annotations
@@ -45,6 +51,8 @@ class FaultParams:
     nan_s: float = 0.0
     link_drop_at_s: float = 0.0
     link_drop_s: float = 0.0
+    pos_jump_at_s: float = 0.0
+    pos_jump_m: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -136,4 +144,9 @@ class Faults:
             for name, ftype in zip(msg.fieldnames, msg.fieldtypes, strict=True):
                 if name in _NAN_FIELDS and ftype == "float":
                     setattr(msg, name, math.nan)
+        if p.pos_jump_m > 0.0 and now_s >= p.pos_jump_at_s and kind != "ATTITUDE" \
+                and kind != "GLOBAL_POSITION_INT":
+            msg.x += p.pos_jump_m
+            if kind == "ODOMETRY":
+                msg.reset_counter = (msg.reset_counter + 1) & 0xFF
         return msg

@@ -61,3 +61,21 @@ def test_lidar_dropout_probability():
     drops = sum(fx.drop_scan() for _ in range(2000))
     assert 900 < drops < 1100
     assert not Faults(FaultParams(), np.random.default_rng(1)).drop_scan()
+
+
+def test_position_jump_steps_north_and_counts_a_reset(rng):
+    fx = Faults(FaultParams(pos_jump_at_s=2.0, pos_jump_m=2.0), rng)
+
+    def lpn():
+        return MAV.local_position_ned_encode(0, 1.0, 2.0, -1.5, 0.0, 0.0, 0.0)
+
+    def odom():
+        nan21 = [math.nan] * 21
+        return MAV.odometry_encode(0, 1, 12, 1.0, 2.0, -1.5, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0,
+                                   0.0, 0.0, 0.0, 0.0, nan21, nan21, 0, 0, 100)
+
+    assert fx.odometry(lpn(), 1.9).x == 1.0 and fx.odometry(odom(), 1.9).reset_counter == 0
+    moved = fx.odometry(lpn(), 2.0)
+    assert (moved.x, moved.y, moved.z) == (3.0, 2.0, -1.5)
+    o = fx.odometry(odom(), 5.0)
+    assert o.x == 3.0 and o.reset_counter == 1
