@@ -119,18 +119,19 @@ class LogTail:
 
 
 def run(minutes: float, out: Path, nice: int = 0) -> dict:
-    """Fly the soak and return its summary (also written to out/soak.json); the daemon at
-    ``nice`` (systemd/scp-companion.service runs it at Nice=-10)."""
+    """Fly the soak and return its summary (also written to out/soak.json); the daemon (and
+    scp-sim, standing in for the autopilot's own hardware) at ``nice``
+    (systemd/scp-companion.service runs the daemon at Nice=-10)."""
     out.mkdir(parents=True, exist_ok=True)
     port = free_udp_port()
     legs = max(4, int(minutes * 60.0 / 15.0))  # more legs than the time allows
     mission = patrol_mission(out, legs, port)
     faults = fault_file(out, minutes)
-    sim = subprocess.Popen(
-        [str(BIN / "scp-sim"), "--world", "forest_b", "--autopilot", "px4", "--connect",
+    niced = ["nice", "-n", str(nice)] if nice else []
+    sim = subprocess.Popen(  # the autopilot: its own hardware on a vehicle, never starved
+        [*niced, str(BIN / "scp-sim"), "--world", "forest_b", "--autopilot", "px4", "--connect",
          f"udpout:127.0.0.1:{port}", "--faults", str(faults), "--seed", "1"],
         stdout=subprocess.DEVNULL, stderr=(out / "sim.log").open("w"))
-    niced = ["nice", "-n", str(nice)] if nice else []
     daemon = subprocess.Popen(
         [*niced, str(BIN / "scp-companion"), "run", "--config", str(mission), "--log-dir",
          str(out / "logs"), "--summary-json", str(out / "summary.json")],
