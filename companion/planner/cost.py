@@ -179,7 +179,9 @@ class TrajectoryCost:
     def _state_args(self, goal_ned_m: np.ndarray) -> tuple:
         """(goal, q, r, (u_max, w_v)) as the kernels take them."""
         p = self.params
-        return (np.asarray(goal_ned_m, dtype=float), self.q, self.r,
+        # a writable copy: the planner's goal is read-only, and numba compiles (or loads) a
+        # kernel once per argument type, read-only arrays being a type of their own
+        return (np.array(goal_ned_m, dtype=float), self.q, self.r,
                 np.array([p.speed_max_m_s, p.speed_weight_s_m]))
 
     def kernel_args(self, obstacles: ObstacleDistance,

@@ -94,7 +94,7 @@ class ScpSvgdPlanner(ScpPlanner):
         goal_q = q if ctx.geodesic is None else q * np.array([0.0, 0.0, 1.0])  # looked up below
         change = fd_state_costs(np.ascontiguousarray(pos), np.ascontiguousarray(samples.ctrl),
                                 np.ascontiguousarray(hG), np.ascontiguousarray(h * self.spline.T),
-                                ctx.goal_ned_m, goal_q, self._cost.r, p.speed_max_m_s,
+                                np.array(ctx.goal_ned_m), goal_q, self._cost.r, p.speed_max_m_s,
                                 p.speed_weight_s_m)  # (K, M, 3)
         change[:, :, :2] += self._moved_ne_costs(ctx, pos, hG, samples.d)
         return change / h

@@ -202,3 +202,40 @@ def test_plans_on_the_compiled_and_the_numpy_path_agree(rng):
         plans.append(result.controls_ned_m_s)
     assert np.abs(plans[0]).max() > 0.3
     np.testing.assert_allclose(plans[0], plans[1], atol=1e-6)
+
+
+CHECK_WARM_UP = """
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from companion.planner import PlannerConfig, PlannerState, ScanDistanceField, grids, kernels
+from companion.planner import make_planner, svgd, warm_up
+
+def signatures():
+    return {f"{m.__name__}.{n}": len(o.signatures) for m in (kernels, grids, svgd)
+            for n, o in vars(m).items() if isinstance(o, CPUDispatcher)}
+
+warm_up()
+before = signatures()
+rng = np.random.default_rng(0)
+field = ScanDistanceField.from_points(rng.uniform(-10.0, 10.0, size=(300, 2)), np.zeros(2))
+for gradient in ("numeric", "analytic"):
+    planner = make_planner(PlannerConfig().with_changes(svgd={"gradient": gradient}), rng)
+    state = PlannerState(np.array([0.0, 0.0, -2.0]), np.array([0.5, 0.0, 0.0]))
+    for _ in range(3):
+        planner.plan(state, np.array([14.0, 1.0, -2.0]), field)
+        planner.shift(0.1)
+after = signatures()
+print({k: (before[k], after[k]) for k in before if before[k] != after[k]})
+"""
+
+
+def test_planning_compiles_nothing_beyond_warm_up():
+    """The daemon compiles before its first tick (warm_up); a type seen only later (a
+    read-only array is a type of its own) would compile mid-flight and hold every thread.
+    In a fresh interpreter: earlier tests here have compiled whatever they used."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", CHECK_WARM_UP], capture_output=True,
+                         text=True, timeout=240, check=True).stdout
+    assert out.strip().splitlines()[-1] == "{}", out
