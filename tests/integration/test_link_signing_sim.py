@@ -151,18 +151,20 @@ def test_proxy_signs_its_scans_and_drops_unsigned_commands(tmp_path):
                        3.0, "the stranger's scans dropped")
             # our commands go through the proxy's check and reach the autopilot
             assert link.send_command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (148,))
-            poll_until(link, lambda evs: any(isinstance(e, ev.CommandAck) for e in evs), 3.0,
-                       "ACK through the proxy")
-            # the same command unsigned (signing switched off on our socket for one frame)
-            # is dropped by the proxy: no answer
+            poll_until(link, lambda evs: any(isinstance(e, ev.CommandAck) and e.command == 512
+                                             for e in evs), 3.0, "ACK through the proxy")
+            # a command unsigned (signing switched off on our socket for one frame) is
+            # dropped by the proxy: no answer (a command of its own, so that late ACKs of
+            # the link's stream requests cannot be mistaken for one)
             link._conn.mav.signing.sign_outgoing = False
-            link.send_command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (148,))
+            link.send_command_long(mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, (1,))
             link._conn.mav.signing.sign_outgoing = True
             events = []
             deadline = time.monotonic() + 1.5
             while time.monotonic() < deadline:
                 events += link.poll(0.05)
-            assert not [e for e in events if isinstance(e, ev.CommandAck)]
+            assert not [e for e in events if isinstance(e, ev.CommandAck) and e.command ==
+                        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES]
         finally:
             link.close()
         time.sleep(0.2)
