@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import logging
 import math
 import sys
@@ -243,6 +244,10 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
              "signing=%s", world.name, args.autopilot, args.connect, args.gcs,
              ap_params.boot_time_s, faults_p if faults_p.any else "none",
              "on" if signing else "off")
+    # firmware has no garbage collector: what start-up made is frozen, so a full collection
+    # (every thread stopped) cannot delay a message the way it would not on the autopilot
+    gc.collect()
+    gc.freeze()
     try:
         bridge.run(args.duration)
     finally:
