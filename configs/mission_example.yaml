@@ -17,6 +17,12 @@ connection:
   heartbeat_hz: 1.0
   link_timeout_s: 3.0             # no autopilot HEARTBEAT for this long = link lost
   odometry_source: auto           # ArduPilot never sends ODOMETRY: LOCAL_POSITION_NED + ATTITUDE
+  # MAVLink 2 signing (docs/install-companion.md): install the key in the autopilot first
+  # (ArduPilot: SETUP_SIGNING over USB; the companion on a TELEM port), then uncomment:
+  # signing:
+  #   key_file: /etc/scp-companion/signing.key     # 64 hex digits, owner-only (chmod 600)
+  #   require_signed: true                         # drop unsigned frames, not just bad ones
+  #   timestamp_file: /var/lib/scp-companion/signing-timestamp   # the unit's StateDirectory
 
 autopilot:
   command_timeout_s: 0.5          # re-send a command after 0.5 s without COMMAND_ACK ...
