@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.link import LinkParams, MavlinkLink
@@ -201,3 +202,46 @@ def test_setup_signing_installs_the_key_on_the_ardupilot_stand_in_and_zeros_remo
         sim.stop()
         assert "signing key installed by SETUP_SIGNING from 255/190" in sim.log_text()
         assert "signing turned off by SETUP_SIGNING" in sim.log_text()
+
+
+@pytest.mark.slow
+def test_daemon_flies_forest_a_signed_on_scp_sim(tmp_path):
+    """The whole daemon, require_signed, against scp-sim's keyed ArduPilot: reached, and
+    neither side refused a frame of the other."""
+    import json
+    import subprocess
+    import sys
+
+    import yaml
+
+    from companion.cli.processes import stop_process
+
+    repo = Path(__file__).resolve().parents[2]
+    bindir = Path(sys.executable).parent
+    key = key_file(tmp_path)
+    mission = yaml.safe_load((repo / "configs" / "sim.yaml").read_text())
+    mission.setdefault("connection", {})["signing"] = {
+        "key_file": str(key), "require_signed": True, "timestamp_file": str(tmp_path / "ts")}
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(mission))
+    port = free_udp_port()
+    with SimProcess(["--world", "forest_a", "--autopilot", "ardupilot", "--connect",
+                     f"udpout:127.0.0.1:{port}", "--boot-time", "2", "--signing-key", str(key),
+                     "--record", str(tmp_path / "record.json")],
+                    tmp_path / "sim.log") as sim:
+        daemon = subprocess.Popen(
+            [str(bindir / "scp-companion"), "run", "--config", str(tmp_path / "m.yaml"),
+             "--connect", f"udpin:127.0.0.1:{port}", "--goal", "18,0,1.5",
+             "--summary-json", str(tmp_path / "summary.json"), "--timeout-s", "120"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            rc = daemon.wait(180)
+        finally:
+            stop_process(daemon)
+        sim.stop()
+        log = sim.log_text()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert rc == 0 and summary["reached"], summary
+    assert not [k for k in summary["rejected"] if "signing" in k], summary["rejected"]
+    assert "signing=on" in log and "signing: dropped" not in log, log[-2000:]
+    print("SIGNED_FLIGHT", json.dumps({k: summary[k] for k in (
+        "flight_time_s", "min_clearance_m", "setpoints_sent", "rejected")}))

@@ -9,6 +9,8 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion.config.mission import mission_from_dict
@@ -16,6 +18,7 @@ from companion.errors import ConfigError, LinkError
 from companion.link import LinkParams, MavlinkLink
 from companion.link.signing import (
     MAX_STREAMS,
+    REASONS,
     RESTART_MARGIN,
     SigningParams,
     SigningSession,
@@ -281,3 +284,39 @@ def test_our_frames_are_signed_with_our_link_id_and_a_rising_timestamp(tmp_path)
     rx.signing.secret_key = KEY
     assert rx.decode(bytearray(bufs[0])).get_signed()   # pymavlink's own check agrees
     assert os.environ.get("MAVLINK20") == "1"
+
+
+# ----------------------------------------------------------------- robustness
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=300), st.integers(0, 299), st.booleans())
+def test_any_bytes_get_a_verdict_never_an_exception(data, cut, signed_base):
+    """Random bytes, and a genuine signed frame cut or with random bytes spliced in."""
+    from companion.link.signing import FrameVerifier
+
+    v = FrameVerifier(KEY, True, Counter(), lambda: unix_to_ticks(NOW_UNIX_S), lambda _t: None)
+    base = frame(KEY if signed_base else None, unix_to_ticks(NOW_UNIX_S))
+    for buf in (data, base[:cut], base[:cut] + data, b"\xfd" + data):
+        assert v.verdict(buf).reason in (None, *REASONS)
+        v.check(buf, "X")
+    assert sum(n for k, n in v.counters.items()) == 4
+
+
+def test_a_reopened_port_signs_on_from_where_the_last_one_stopped(tmp_path):
+    from tests.integration.support import free_udp_port
+
+    params = LinkParams(url=f"udpin:127.0.0.1:{free_udp_port()}", signing=SigningParams(
+        key_file=str(key_file(tmp_path)), link_id=3, timestamp_file=str(tmp_path / "ts")))
+    link = MavlinkLink(params)
+    link.open()
+    try:
+        s = link._conn.mav.signing
+        assert s.sign_outgoing and s.link_id == 3 and s.secret_key == KEY
+        s.timestamp += 12345                        # frames sent on the first port
+        used = s.timestamp
+        link.close()
+        link._conn = link._make_connection()       # what the reopen after a port error does
+        s2 = link._conn.mav.signing
+        assert s2.sign_outgoing and s2.link_id == 3 and s2.timestamp >= used
+        assert TimestampStore(tmp_path / "ts").load() >= used   # close() persisted it
+    finally:
+        link.close()
