@@ -87,6 +87,12 @@ EXIT_CODES: dict[str, int] = {
 # A planner step still running after this many planner_step_max_s is hung: the watchdog is
 # no longer fed and the daemon leaves (exit 11) so systemd restarts it (DESIGN.md section 4).
 PLANNER_HUNG_STEPS = 10
+# A reported position that moves this much further than its velocity explains between two
+# odometry messages is an estimator reset (ArduPilot's EKF reset or lane switch, PX4's
+# xy_reset_counter; only PX4's ODOMETRY counts them, so the step itself is the sign): the
+# points remembered from before it sit in the old frame, and are forgotten.
+ESTIMATOR_RESET_M = 1.0
+ESTIMATOR_RESET_MAX_GAP_S = 0.5  # judged only between messages at most this far apart
 
 
 def exit_code(reason: str | None) -> int:
@@ -256,6 +262,7 @@ class Daemon:
         self._cpu_end_s: float | None = None
         self._path_length_m = 0.0
         self._last_path_pos: np.ndarray | None = None
+        self._last_odom: ev.Odometry | None = None  # the previous one: estimator resets
         self._min_clearance_m = math.inf  # nearest raw hit while flying (range, not body)
         self.setpoints_sent = 0
         self.last_setpoint_s: float | None = None
@@ -334,6 +341,7 @@ class Daemon:
             self.gcs.text(self._mission_error, 2)
 
     def _on_odometry(self, odom: ev.Odometry) -> None:
+        self._check_estimator_reset(odom)
         self.state.update(odom)
         if self._observer is not None:
             self._observer.measured(np.asarray(odom.vel_ned_m_s), np.asarray(odom.pos_ned_m),
@@ -362,6 +370,26 @@ class Daemon:
         if self.flightlog is not None:
             self.flightlog.write("odometry", odom.time_s, pos_ned_m=pos,
                                  vel_ned_m_s=odom.vel_ned_m_s, yaw_rad=odom.yaw_rad)
+
+    def _check_estimator_reset(self, odom: ev.Odometry) -> None:
+        """A position step the velocity does not explain: forget the scan points (and the
+        newest scan, whose hits were placed in the old frame) so none turns into a phantom
+        trunk, and the loop observer's drift, which would read the step as a 2 m/s drift for
+        a second and counter-steer against it; the supervisor brakes until the next scan."""
+        last, self._last_odom = self._last_odom, odom
+        dt_s = 0.0 if last is None else odom.time_s - last.time_s
+        if last is None or not 0.0 <= dt_s <= ESTIMATOR_RESET_MAX_GAP_S:
+            return  # after a gap the velocity no longer tells where the vehicle went
+        moved = np.asarray(odom.pos_ned_m) - np.asarray(last.pos_ned_m)
+        step_m = float(np.linalg.norm((moved - np.asarray(last.vel_ned_m_s) * dt_s)[:2]))
+        if step_m > ESTIMATOR_RESET_M:
+            with self._perception_lock:
+                self.perception.reset()
+            if self._observer is not None:  # its drift is (position change - velocity) / 1 s
+                self._observer.reset(np.asarray(odom.vel_ned_m_s), odom.time_s)
+            self._count("estimator_reset")
+            log.warning("estimator reset step_m=%.2f: scan points and drift estimate forgotten",
+                        step_m)
 
     def _assemble(self, scan: ObstacleScan) -> list[ObstacleScan]:
         """Whole revolutions from one OBSTACLE_DISTANCE scan (fine mode sends a revolution as
