@@ -1,0 +1,117 @@
+"""Faults on real firmware for docs/faults.md (``make test-sitl``; skipped with the reason
+when ../shared/sitl is absent).
+
+GPS loss on ArduCopter SITL: the daemon flies forest_a through ``scp-sim proxy``; 3 s into
+FLYING a ground station on SERIAL1 sets the SITL's GPS off with PARAM_SET (``SIM_GPS1_ENABLE``
+0 in this 4.7.0-dev build, ``SIM_GPS_DISABLE`` 1 in releases before 4.6: the firmware's own
+PARAM_VALUE answer says which name it has). What the EKF and the failsafes do is read from
+the firmware's STATUSTEXT and HEARTBEAT; what the daemon does from its flight log.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from pathlib import Path
+
+from companion.cli.processes import free_udp_port, stop_process
+from companion.link.modes import mode_name
+from tests.sitl.harness import BIN, REPO, _daemon_argv, start_firmware
+
+
+def _param_set(gcs, name: str, value: float, timeout_s: float = 3.0):
+    """PARAM_SET and the firmware's PARAM_VALUE answer (None: no such parameter)."""
+    from pymavlink import mavutil
+
+    deadline = time.monotonic() + timeout_s
+    gcs.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    while time.monotonic() < deadline:
+        m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+        if m is not None and m.param_id == name:
+            return m
+    return None
+
+
+def _flight_states(logs: Path) -> list[dict]:
+    files = sorted(logs.glob("flight-*.jsonl"))
+    if not files:
+        return []
+    return [r for r in (json.loads(line) for line in files[-1].read_text().splitlines()
+                        if '"kind":"state"' in line)]
+
+
+def test_gps_loss_on_arducopter(tmp_path):
+    gcs_port = free_udp_port()
+    firmware = start_firmware("arducopter", tmp_path, gcs_port=gcs_port)
+    procs: list[subprocess.Popen] = []
+    files = []
+    try:
+        gcs = firmware.connect(firmware.gcs_url)
+        daemon_port = free_udp_port()
+        files.append((tmp_path / "proxy.log").open("w"))
+        procs.append(firmware.popen(
+            [str(BIN / "scp-sim"), "proxy", "--world", "forest_a", "--autopilot-url",
+             firmware.url, "--companion-url", f"udpout:127.0.0.1:{daemon_port}",
+             "--record", str(tmp_path / "record.json"), "--log-level", "WARNING"],
+            cwd=REPO, stdout=files[-1], stderr=subprocess.STDOUT))
+        files.append((tmp_path / "companion.err").open("w"))
+        daemon = firmware.popen(_daemon_argv(tmp_path, "forest_a", daemon_port, None, 240.0),
+                                cwd=REPO, stdout=subprocess.DEVNULL, stderr=files[-1])
+        procs.append(daemon)
+        deadline = time.monotonic() + 150.0
+        while not any(r["to_state"] == "FLYING" for r in _flight_states(tmp_path / "logs")):
+            assert time.monotonic() < deadline and daemon.poll() is None, "never FLYING"
+            gcs.recv_match(blocking=True, timeout=0.2)  # keep its socket drained
+        t_flying = time.monotonic()
+        while time.monotonic() < t_flying + 3.0:
+            gcs.recv_match(blocking=True, timeout=0.2)
+        ans = _param_set(gcs, "SIM_GPS1_ENABLE", 0.0)
+        name, value = "SIM_GPS1_ENABLE", 0.0
+        if ans is None:
+            name, value = "SIM_GPS_DISABLE", 1.0
+            ans = _param_set(gcs, name, value)
+        assert ans is not None and ans.param_value == value, "no GPS-off parameter answered"
+        t_off = time.monotonic()
+        texts, modes, last_mode = [], [], None
+        while daemon.poll() is None and time.monotonic() < t_off + 60.0:
+            m = gcs.recv_match(type=["STATUSTEXT", "HEARTBEAT"], blocking=True, timeout=0.2)
+            if m is None or m.get_srcSystem() != 1 or m.get_srcComponent() != 1:
+                continue
+            dt = round(time.monotonic() - t_off, 1)
+            if m.get_type() == "STATUSTEXT":
+                texts.append((dt, m.text))
+            elif m.custom_mode != last_mode:
+                last_mode = m.custom_mode
+                modes.append((dt, mode_name("ardupilot", m.custom_mode)))
+        rc = daemon.wait(60.0)
+        t_end = time.monotonic()
+        # the vehicle after the daemon: watch it 15 s more
+        while time.monotonic() < t_end + 15.0:
+            m = gcs.recv_match(type=["STATUSTEXT", "HEARTBEAT"], blocking=True, timeout=0.2)
+            if m is None or m.get_srcSystem() != 1 or m.get_srcComponent() != 1:
+                continue
+            dt = round(time.monotonic() - t_off, 1)
+            if m.get_type() == "STATUSTEXT":
+                texts.append((dt, m.text))
+            elif m.custom_mode != last_mode:
+                last_mode = m.custom_mode
+                modes.append((dt, mode_name("ardupilot", m.custom_mode)))
+        gcs.close()
+    finally:
+        for proc in reversed(procs):
+            stop_process(proc)
+        firmware.stop()
+        for fh in files:
+            fh.close()
+    states = _flight_states(tmp_path / "logs")
+    t0 = next(r["t"] for r in states if r["to_state"] == "FLYING")
+    after = [(r["to_state"], r["reason"][:60]) for r in states if r["t"] > t0]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    record = json.loads((tmp_path / "record.json").read_text())["summary"]
+    print(f"FAULT gps_loss_arducopter: {name}={value:g} accepted; daemon rc {rc} "
+          f"({summary.get('reason')}) {t_end - t_off:.1f} s after GPS off; daemon states "
+          f"after FLYING {after}; firmware modes {modes}; STATUSTEXT {texts}; collisions "
+          f"{record.get('collisions')}, truth clearance {record.get('min_clearance_m')}")
+    assert rc in (4, 5, 9, 10), summary  # the daemon left: pilot's / failsafe's mode, or down
+    assert record.get("collisions") == 0
