@@ -103,7 +103,7 @@ class MavlinkLink:
         self.params = params
         self._clock = clock
         self._conn: mavutil.mavfile | None = None
-        self._boot: dict[tuple[int, int], BootClock] = {}  # per sender: each has its own
+        self._boot: dict[tuple[int, int, str], BootClock] = {}  # per sender and message type
         self._t0_s = clock()
         self.counters: Counter[str] = Counter()
         self.autopilot_sysid: int | None = params.autopilot_sysid
@@ -518,8 +518,11 @@ class MavlinkLink:
     def _boot_clock(self, msg: object) -> BootClock:
         """The boot clock of the message's sender: a LiDAR on its own component (or
         ``scp-sim proxy``) counts time from its own start, not from the autopilot's boot, and
-        one shared estimate would make its scans look old (or the autopilot look rebooted)."""
-        return self._boot.setdefault(_source(msg), BootClock())
+        one shared estimate would make its scans look old (or the autopilot look rebooted).
+        And one per message type: an estimator that hangs repeats its odometry timestamps
+        while the same component's scans go on, and a shared clock took the repeated stamp
+        falling 1 s behind the scans' for a reboot and called the frozen odometry fresh."""
+        return self._boot.setdefault((*_source(msg), msg.get_type()), BootClock())
 
     def _on_heartbeat(self, msg: object, now: float) -> ev.VehicleStatus:
         kind = _AUTOPILOT_KIND.get(msg.autopilot, "other")
