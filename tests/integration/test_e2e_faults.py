@@ -353,3 +353,25 @@ def test_link_flapping_every_second(tmp_path, timed):
           f"truth clearance {rec['min_clearance_m']:.2f} m")
     assert rec["collisions"] == 0
     assert rc in (0, 4, 5), f.tail()
+
+
+# ------------------------------------------------------------------ estimator freeze / NaN
+@pytest.mark.slow
+def test_odometry_freeze_then_nan_burst(tmp_path, timed):
+    """The estimator hangs 3 s at sim second 10 (the same LOCAL_POSITION_NED / ODOMETRY
+    repeated, timestamps and all), then sends NaN positions for 1 s at 22: brake, ask for
+    hold, come back; neither the catch-up after the freeze nor the NaN gap is taken for an
+    estimator reset."""
+    f = Flight(tmp_path, "px4", sim_args=("--odom-freeze", "10:3", "--nan-burst", "22:1"))
+    rc = f.wait(180)
+    s = check_clean_arrival(f, rc)
+    log = f.flight_log()
+    states = [(round(r["t"], 2), r["to_state"], r["reason"][:48]) for r in state_records(log)
+              if r["to_state"] not in ("WAIT_DATA", "WAIT_ARMABLE", "ARMING", "TAKEOFF")]
+    out = (tmp_path / "companion.out").read_text()
+    modes = [(round(e["time_s"], 1), e["text"]) for e in sim_events(f) if e["kind"] == "mode"]
+    print(f"FAULT odom_freeze_nan: states {states}, sim modes {modes}, rejected "
+          f"{s['rejected']}, resets {out.count('estimator reset')}, gap max "
+          f"{s['setpoint_gap_max_ms']:.0f} ms, flight {s['flight_time_s']:.1f} s")
+    assert "HOLDING" in [st for _, st, _ in states]
+    assert out.count("estimator reset") == 0
