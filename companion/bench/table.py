@@ -6,9 +6,11 @@ table except for the wall-time columns (ms/step, Hz, deadline misses). Episodes 
 over ``--jobs`` spawned processes, each with single-threaded numpy.
 
 Outputs in ``--out``: ``results.csv`` (one row per flight), ``results.json`` (rows, per-row
-summaries and the run's settings), ``table.md`` (per world: SR %, FT s, AS m/s as in the
-paper, plus clearance, jerk and planner rate) and ``<world>.png`` (cylinders, every method's
-paths, and the sampled trajectories of one planner step).
+summaries and the run's settings), ``summary.csv`` (the summaries), ``table.md`` (per world
+and over all worlds: SR %, FT s, AS m/s as in the paper, plus clearance, jerk and planner
+rate, with 95 % intervals and a paired test of each row against the reference row; see
+:mod:`companion.bench.stats`) and ``<world>.png`` (cylinders, every method's paths, and the
+sampled trajectories of one planner step).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from companion.bench import metrics
+from companion.bench import metrics, stats
 from companion.bench.episode import FAILURES, EpisodeParams, EpisodeResult, Method, run_episode
 
 log = logging.getLogger(__name__)
@@ -65,6 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="YAML of methods (default: configs/bench/methods.yaml)")
     parser.add_argument("--trials", type=int, default=10, help="flights per world and method")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes")
+    parser.add_argument("--reference", default=None, metavar="NAME",
+                        help="the method every other row is tested against (paired, exact "
+                             "McNemar; default: the first method, SCP-MPPI in methods.yaml)")
     parser.add_argument("--seed", type=int, default=0, help="run seed; trials derive from it")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs")
@@ -85,6 +90,8 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"--trials must be >= 1, got {args.trials}")
         if args.jobs < 1:
             raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+        if args.reference is not None and args.reference not in methods:
+            raise ValueError(f"--reference {args.reference!r} is not among the methods")
     except ValueError as exc:
         print(f"scp-bench table: {exc}", file=sys.stderr)
         return 2
@@ -99,8 +106,10 @@ def main(args: argparse.Namespace) -> int:
     wall_s = time.monotonic() - wall0
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    summary = summarize(results, [w.name for w in worlds], list(methods))
+    summary = summarize([r.row() for r in results], [w.name for w in worlds], list(methods),
+                        args.reference)
     write_csv(out / "results.csv", results)
+    write_summary_csv(out / "summary.csv", summary)
     settings = {
         "command": " ".join(["scp-bench", *sys.argv[1:]]),
         "worlds": [w.name for w in worlds],
@@ -274,66 +283,168 @@ class ProgressBar:
         self._stream.flush()
 
 
-def summarize(results: Sequence[EpisodeResult], worlds: Sequence[str],
-              methods: Sequence[str]) -> list[dict[str, Any]]:
-    """One summary per (world, method): SR, FT/AS/jerk over successes, clearance over all."""
+ALL_WORLDS = "all"
+"""The summary's world name for every world of the run pooled (added with two or more)."""
+
+
+def summarize(rows: Sequence[dict[str, Any]], worlds: Sequence[str], methods: Sequence[str],
+              reference: str | None = None) -> list[dict[str, Any]]:
+    """One summary per (world, method), plus per method over all worlds when there are two or
+    more: SR with its 95 % Wilson interval, means of FT / AS / jerk over successes and of
+    clearance over all flights with 95 % t intervals, and the exact McNemar test against the
+    ``reference`` method (default: the first) on flights of the same world, seed and trial.
+    ``rows``: flights as :meth:`EpisodeResult.row` dicts."""
+    reference = reference if reference is not None else (methods[0] if methods else None)
+    groups = [(w, [w]) for w in worlds]
+    if len(worlds) > 1:
+        groups.append((ALL_WORLDS, list(worlds)))
     out = []
-    for w in worlds:
+    for group, members in groups:
+        ref_success = {_pair_key(r): r["success"] for r in rows
+                       if r["method"] == reference and r["world"] in members}
         for m in methods:
-            rows = [r for r in results if r.world == w and r.method == m]
-            if not rows:
+            mine = [r for r in rows if r["world"] in members and r["method"] == m]
+            if not mine:
                 continue
-            ok = [r for r in rows if r.success]
-            steps = sum(r.planner_steps for r in rows)
-            out.append({
-                "world": w, "method": m, "flights": len(rows), "successes": len(ok),
-                "success_rate_pct": 100.0 * len(ok) / len(rows),
-                **{f"{kind}s": sum(r.failure == kind for r in rows) for kind in FAILURES},
-                "flight_time_s": metrics.mean_or_nan([r.flight_time_s for r in ok]),
-                "avg_speed_m_s": metrics.mean_or_nan([r.avg_speed_m_s for r in ok]),
-                "path_length_m": metrics.mean_or_nan([r.path_length_m for r in ok]),
-                "rms_jerk_m_s3": metrics.mean_or_nan([r.rms_jerk_m_s3 for r in ok]),
-                "min_clearance_m": metrics.mean_or_nan([r.min_clearance_m for r in rows]),
-                "worst_clearance_m": min(r.min_clearance_m for r in rows),
-                "planner_ms_median": metrics.median_or_nan([r.planner_ms_median for r in rows]),
-                "deadline_miss_pct": 100.0 * sum(r.deadline_misses for r in rows) / max(steps, 1),
-            })
+            ok = [r for r in mine if r["success"]]
+            steps = sum(r["planner_steps"] for r in mine)
+            sr_lo, sr_hi = stats.wilson_interval(len(ok), len(mine))
+            summary: dict[str, Any] = {
+                "world": group, "method": m, "flights": len(mine), "successes": len(ok),
+                "success_rate_pct": 100.0 * len(ok) / len(mine),
+                "success_rate_pct_ci": [100.0 * sr_lo, 100.0 * sr_hi],
+                **{f"{kind}s": sum(r["failure"] == kind for r in mine) for kind in FAILURES},
+            }
+            for key, pool in (("flight_time_s", ok), ("avg_speed_m_s", ok),
+                              ("path_length_m", ok), ("rms_jerk_m_s3", ok),
+                              ("min_clearance_m", mine)):
+                mean, lo, hi = stats.mean_interval([r[key] for r in pool])
+                summary[key] = mean
+                summary[f"{key}_ci"] = [lo, hi]
+            summary["worst_clearance_m"] = min(r["min_clearance_m"] for r in mine)
+            summary["planner_ms_median"] = metrics.median_or_nan(
+                [r["planner_ms_median"] for r in mine])
+            summary["deadline_miss_pct"] = (100.0 * sum(r["deadline_misses"] for r in mine)
+                                            / max(steps, 1))
+            if reference is not None and m != reference and ref_success:
+                test = stats.mcnemar_exact(ref_success,
+                                           {_pair_key(r): r["success"] for r in mine})
+                summary["vs_reference"] = {
+                    "reference": reference, "pairs": test.pairs,
+                    "only_reference": test.only_reference, "only_method": test.only_method,
+                    "p_value": test.p_value}
+            out.append(summary)
     return out
+
+
+def _pair_key(row: dict[str, Any]) -> tuple[Any, ...]:
+    return row["world"], int(row["seed"]), int(row["trial"])
 
 
 def _fmt(value: float, digits: int) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
+def _fmt_ci(s: dict[str, Any], key: str, digits: int) -> str:
+    lo, hi = s[f"{key}_ci"]
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return _fmt(s[key], digits)
+    return f"{_fmt(s[key], digits)} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _fmt_paired(s: dict[str, Any]) -> str:
+    test = s.get("vs_reference")
+    if test is None:
+        return "ref"
+    return f"{test['only_reference']}/{test['only_method']}, p = {_fmt_p(test['p_value'])}"
+
+
+def _fmt_p(p: float) -> str:
+    if not math.isfinite(p):
+        return "-"
+    return f"{p:.2g}" if p >= 0.001 else "<0.001"
+
+
 def format_table(summary: Sequence[dict[str, Any]], methods: dict[str, Method],
                  worlds: Sequence[str]) -> str:
-    """Markdown: one table per world in the paper's layout plus our extra columns."""
+    """Markdown: one table per world (and one over all worlds) in the paper's layout plus our
+    extra columns, each with its 95 % interval and the paired test against the reference."""
     lines = []
-    for w in worlds:
-        lines += [f"### {w}", "",
-                  "| Method | SR [%] | FT [s] | AS [m/s] | fail c/s/t | clearance [m] (worst) "
-                  "| jerk [m/s^3] | ms/step | Hz | misses [%] |",
-                  "|---|---:|---:|---:|:---:|---:|---:|---:|---:|---:|"]
+    groups = list(worlds) + ([ALL_WORLDS] if any(s["world"] == ALL_WORLDS for s in summary)
+                             else [])
+    reference = next((s["vs_reference"]["reference"] for s in summary if "vs_reference" in s),
+                     None)
+    for w in groups:
+        lines += [f"### {'all worlds' if w == ALL_WORLDS else w}", "",
+                  "| Method | SR [%] | vs ref (ref only / this only, p) | FT [s] | AS [m/s] "
+                  "| fail c/s/t | clearance [m] (worst) | jerk [m/s^3] | ms/step | Hz "
+                  "| misses [%] |",
+                  "|---|---:|:---:|---:|---:|:---:|---:|---:|---:|---:|---:|"]
         for s in summary:
             if s["world"] != w:
                 continue
             ms = s["planner_ms_median"]
             hz = 1000.0 / ms if ms and math.isfinite(ms) and ms > 0 else math.nan
+            sr_lo, sr_hi = s["success_rate_pct_ci"]
             lines.append(
                 f"| {methods[s['method']].label} | {s['success_rate_pct']:.0f} "
-                f"| {_fmt(s['flight_time_s'], 1)} | {_fmt(s['avg_speed_m_s'], 3)} "
+                f"[{sr_lo:.0f}, {sr_hi:.0f}] | {_fmt_paired(s)} "
+                f"| {_fmt_ci(s, 'flight_time_s', 1)} | {_fmt_ci(s, 'avg_speed_m_s', 3)} "
                 f"| {s['collisions']}/{s['stucks']}/{s['timeouts']} "
-                f"| {_fmt(s['min_clearance_m'], 2)} ({_fmt(s['worst_clearance_m'], 2)}) "
-                f"| {_fmt(s['rms_jerk_m_s3'], 2)} | {_fmt(ms, 1)} | {_fmt(hz, 0)} "
+                f"| {_fmt_ci(s, 'min_clearance_m', 2)} ({_fmt(s['worst_clearance_m'], 2)}) "
+                f"| {_fmt_ci(s, 'rms_jerk_m_s3', 2)} | {_fmt(ms, 1)} | {_fmt(hz, 0)} "
                 f"| {s['deadline_miss_pct']:.1f} |")
         lines.append("")
+    ref_label = methods[reference].label if reference in methods else "the first row"
     lines.append("SR: success rate; FT, AS, jerk: means over successful flights; fail c/s/t: "
                  "collisions / stuck / timeouts; clearance: mean (and worst) per-flight minimum "
                  "gap between the vehicle body and a cylinder (0 = contact); ms/step, Hz, misses: "
                  "planner wall time per step (median), its rate, and steps slower than the "
                  "control period (these depend on the machine's load; everything else is "
-                 "determined by the seed).")
+                 "determined by the seed). [a, b]: 95 % interval (Wilson for SR, Student t for "
+                 f"means). vs ref: flights of the same world and seed where only {ref_label} "
+                 "arrived / only this row arrived, and the two-sided exact McNemar p-value "
+                 "(binomial test on those discordant pairs); p >= 0.05 is no evidence of a "
+                 "difference.")
     return "\n".join(lines) + "\n"
+
+
+SUMMARY_CSV_FIELDS = (
+    "world", "method", "flights", "successes", "success_rate_pct", "success_rate_pct_ci",
+    "collisions", "stucks", "timeouts", "flight_time_s", "flight_time_s_ci", "avg_speed_m_s",
+    "avg_speed_m_s_ci", "path_length_m", "path_length_m_ci", "rms_jerk_m_s3",
+    "rms_jerk_m_s3_ci", "min_clearance_m", "min_clearance_m_ci", "worst_clearance_m",
+    "planner_ms_median", "deadline_miss_pct")
+
+
+def write_summary_csv(path: Path, summary: Sequence[dict[str, Any]]) -> None:
+    """One row per summary; intervals as ``_lo`` / ``_hi`` columns, the paired test as
+    ``vs_reference_*`` columns (empty on the reference's own rows)."""
+    fields = []
+    for key in SUMMARY_CSV_FIELDS:
+        fields += [f"{key.removesuffix('_ci')}_lo", f"{key.removesuffix('_ci')}_hi"] \
+            if key.endswith("_ci") else [key]
+    fields += ["vs_reference", "vs_reference_pairs", "vs_reference_only_reference",
+               "vs_reference_only_method", "vs_reference_p_value"]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        for s in summary:
+            row: dict[str, Any] = {}
+            for key in SUMMARY_CSV_FIELDS:
+                if key.endswith("_ci"):
+                    base = key.removesuffix("_ci")
+                    row[f"{base}_lo"], row[f"{base}_hi"] = s[key]
+                else:
+                    row[key] = s[key]
+            test = s.get("vs_reference")
+            if test is not None:
+                row.update({"vs_reference": test["reference"],
+                            "vs_reference_pairs": test["pairs"],
+                            "vs_reference_only_reference": test["only_reference"],
+                            "vs_reference_only_method": test["only_method"],
+                            "vs_reference_p_value": test["p_value"]})
+            writer.writerow(row)
 
 
 def write_csv(path: Path, results: Sequence[EpisodeResult]) -> None:

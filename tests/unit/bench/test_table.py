@@ -3,6 +3,7 @@
 import argparse
 import csv
 import json
+import math
 
 import pytest
 
@@ -50,22 +51,57 @@ def test_bad_arguments_give_a_clear_error_not_a_traceback(tmp_path, capsys):
     assert "bogus" in capsys.readouterr().err
 
 
-def test_summary_counts_failures_and_averages_successes_only():
+def _flight(world, method, trial, success, failure="", ft=10.0, clearance=0.5):
     import numpy as np
 
     from companion.bench.episode import EpisodeResult
 
-    def r(trial, success, failure, ft):
-        return EpisodeResult("w", "m", trial, 0, success, failure, ft, 2.0 * ft, 2.0, 0.5, 1.0,
-                             3.0, 4.0, 1, 10, 0, 0.1, np.zeros((2, 2)))
+    return EpisodeResult(world, method, trial, 0, success, failure, ft, 2.0 * ft, 2.0,
+                         clearance, 1.0, 3.0, 4.0, 1, 10, 0, 0.1, np.zeros((2, 2))).row()
 
-    rows = [r(0, True, "", 10.0), r(1, True, "", 20.0), r(2, False, "stuck", 5.0),
-            r(3, False, "collision", 1.0)]
+
+def test_summary_counts_failures_and_averages_successes_only():
+    rows = [_flight("w", "m", 0, True, ft=10.0), _flight("w", "m", 1, True, ft=20.0),
+            _flight("w", "m", 2, False, "stuck", 5.0),
+            _flight("w", "m", 3, False, "collision", 1.0)]
     (s,) = table.summarize(rows, ["w"], ["m"])
     assert s["success_rate_pct"] == 50.0
+    assert s["success_rate_pct_ci"] == pytest.approx([15.0, 85.0], abs=0.1)  # Wilson 2 of 4
     assert s["flight_time_s"] == 15.0
+    half = 12.706204736174698 * math.sqrt(50.0) / math.sqrt(2.0)  # t(0.975, 1) * s / sqrt(n)
+    assert s["flight_time_s_ci"] == pytest.approx([15.0 - half, 15.0 + half])
+    assert s["min_clearance_m_ci"] == [0.5, 0.5]  # over all four flights, no spread
     assert (s["collisions"], s["stucks"], s["timeouts"]) == (1, 1, 0)
     assert s["deadline_miss_pct"] == pytest.approx(10.0)
+    assert "vs_reference" not in s  # the reference itself
+
+
+def test_summary_pairs_flights_against_the_reference_and_pools_worlds(tmp_path):
+    from companion.bench.episode import Method
+
+    rows = []
+    for w in ("a", "b"):
+        for t in range(5):
+            rows.append(_flight(w, "ref", t, True))
+            rows.append(_flight(w, "other", t, t == 0, "" if t == 0 else "collision"))
+    summary = table.summarize(rows, ["a", "b"], ["ref", "other"])
+    by = {(s["world"], s["method"]): s for s in summary}
+    assert set(by) == {(w, m) for w in ("a", "b", "all") for m in ("ref", "other")}
+    pooled = by[("all", "other")]
+    assert (pooled["flights"], pooled["successes"]) == (10, 2)
+    assert pooled["vs_reference"] == {"reference": "ref", "pairs": 10, "only_reference": 8,
+                                      "only_method": 0, "p_value": pytest.approx(2 * 0.5**8)}
+    assert by[("a", "other")]["vs_reference"]["p_value"] == pytest.approx(2 * 0.5**4)
+    methods = {"ref": Method("ref", "Ref", {}), "other": Method("other", "Other", {})}
+    md = table.format_table(summary, methods, ["a", "b"])
+    assert "### all worlds" in md
+    assert "| Other | 20 [6, 51] | 8/0, p = 0.0078 |" in md
+    assert "| Ref | 100 [72, 100] | ref |" in md
+    table.write_summary_csv(tmp_path / "summary.csv", summary)
+    out = list(csv.DictReader((tmp_path / "summary.csv").read_text().splitlines()))
+    row = next(r for r in out if r["world"] == "all" and r["method"] == "other")
+    assert float(row["success_rate_pct_lo"]) == pytest.approx(5.67, abs=0.01)
+    assert float(row["vs_reference_p_value"]) == pytest.approx(0.0078125)
 
 
 def test_methods_limits_key_sets_the_clamp_and_is_checked(tmp_path, capsys):
