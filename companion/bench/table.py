@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from tqdm import tqdm
 
 from companion.bench import metrics, stats
 from companion.bench.episode import FAILURES, EpisodeParams, EpisodeResult, Method, run_episode
@@ -215,12 +216,13 @@ def _single_thread_numpy() -> None:
 
 def run_jobs(jobs: Sequence[Job], workers: int, progress=None) -> list[EpisodeResult]:
     """Run all jobs (in ``workers`` spawned processes when > 1); results in job order."""
-    bar = ProgressBar(len(jobs), progress)
+    bar = tqdm(total=len(jobs), file=progress, disable=progress is None, unit="flight",
+               dynamic_ncols=True)
     results: list[EpisodeResult | None] = [None] * len(jobs)
     if workers == 1:
         for i, job in enumerate(jobs):
             results[i] = run_job(job)
-            bar.advance()
+            bar.update()
     else:
         import multiprocessing
 
@@ -235,7 +237,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, progress=None) -> list[EpisodeRe
                 futures = {pool.submit(run_job, jobs[i]): i for i in order}
                 for fut in as_completed(futures):
                     results[futures[fut]] = fut.result()
-                    bar.advance()
+                    bar.update()
         finally:
             for n, v in saved.items():
                 if v is None:
@@ -248,39 +250,6 @@ def run_jobs(jobs: Sequence[Job], workers: int, progress=None) -> list[EpisodeRe
 
 def _job_cost(job: Job) -> float:
     return float(job.method.config().mppi.num_samples)
-
-
-class ProgressBar:
-    """A plain one-line progress bar with elapsed time and ETA (no dependency)."""
-
-    def __init__(self, total: int, stream, width: int = 30) -> None:
-        self._total = max(total, 1)
-        self._stream = stream
-        self._width = width
-        self._done = 0
-        self._t0 = time.monotonic()
-        self._draw()
-
-    def advance(self) -> None:
-        self._done += 1
-        self._draw()
-
-    def close(self) -> None:
-        if self._stream is not None:
-            self._stream.write("\n")
-            self._stream.flush()
-
-    def _draw(self) -> None:
-        if self._stream is None:
-            return
-        elapsed = time.monotonic() - self._t0
-        frac = self._done / self._total
-        eta = elapsed / frac - elapsed if self._done else math.nan
-        filled = round(self._width * frac)
-        eta_txt = f"{eta:5.0f}s" if math.isfinite(eta) else "    ?s"
-        self._stream.write(f"\r[{'#' * filled}{'.' * (self._width - filled)}] "
-                           f"{self._done}/{self._total} {elapsed:5.0f}s elapsed, ETA {eta_txt}")
-        self._stream.flush()
 
 
 ALL_WORLDS = "all"
