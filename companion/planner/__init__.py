@@ -16,7 +16,7 @@ planner applies once so large steps reuse their temporaries).
 
 import numpy as np
 
-from companion.planner.kernels import warm_up
+from companion.planner import kernels, sampling
 from companion.planner.mppi import MppiPlanner
 from companion.planner.obstacles import CylinderDistance, ObstacleDistance, ScanDistanceField
 from companion.planner.params import (
@@ -29,6 +29,14 @@ from companion.planner.params import (
 )
 from companion.planner.scp import ScpPlanner, ScpSvgdPlanner
 from companion.planner.types import PlannerState, PlanResult
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every compiled kernel with the argument types the
+    planner passes, so that the first plan does not pay for it."""
+    kernels.warm_up()
+    sampling.warm_up()
+
 
 Planner = MppiPlanner  # the common interface: plan(), shift(), reset()
 

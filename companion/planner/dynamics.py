@@ -11,6 +11,7 @@ import numpy as np
 
 from companion.planner.loop import LoopModel, LoopState
 from companion.planner.params import DynamicsParams
+from companion.planner.sampling import velocity_rollout
 
 
 class PointMassDynamics:
@@ -49,11 +50,9 @@ class PointMassDynamics:
 
     def rollout(self, origin: np.ndarray, ctrl_ned_m_s: np.ndarray) -> np.ndarray:
         """Predicted positions. origin (T+1, 3), ctrl (..., T, 3) -> pos (..., T+1, 3)."""
-        if self.params.model == "velocity":
-            pos = np.empty((*ctrl_ned_m_s.shape[:-2], ctrl_ned_m_s.shape[-2] + 1, 3))
-            pos[..., 0, :] = origin[0]
-            np.cumsum(ctrl_ned_m_s, axis=-2, out=pos[..., 1:, :])
-            pos[..., 1:, :] *= self.params.dt_s
-            pos[..., 1:, :] += origin[1:]
-            return pos
+        if self.params.model == "velocity":  # one compiled pass (sampling.velocity_rollout)
+            lead, T = ctrl_ned_m_s.shape[:-2], ctrl_ned_m_s.shape[-2]
+            ctrl = np.ascontiguousarray(ctrl_ned_m_s, dtype=float).reshape(-1, T, 3)
+            pos = velocity_rollout(np.array(origin, dtype=float), ctrl, self.params.dt_s)
+            return pos.reshape(*lead, T + 1, 3)
         return origin + self.control_matrix @ ctrl_ned_m_s

@@ -29,6 +29,7 @@ from companion.planner.goal import GeodesicGoal
 from companion.planner.memory import keep_freed_memory
 from companion.planner.obstacles import ObstacleDistance
 from companion.planner.params import PlannerConfig
+from companion.planner.sampling import scaled_normal
 from companion.planner.types import PlannerState, PlanResult, finite_vector
 
 
@@ -197,8 +198,7 @@ class MppiPlanner:
             geodesic=self._geodesic(state, goal, distances),
             stop_theta=self._stop_theta(state),
         )
-        noise = self._rng.standard_normal((self._K, *self._sigma.shape))
-        noise *= self._sigma
+        noise = scaled_normal(self._rng, self._K, self._sigma)  # (K, P, 3)
         if self.config.mppi.brake_sample:
             noise[-1] = ctx.stop_theta - self._mean
         samples = self._transport(ctx, self._evaluate(ctx, noise))

@@ -208,18 +208,20 @@ CHECK_WARM_UP = """
 import numpy as np
 from numba.core.registry import CPUDispatcher
 from companion.planner import PlannerConfig, PlannerState, ScanDistanceField, grids, kernels
-from companion.planner import make_planner, svgd, warm_up
+from companion.planner import make_planner, sampling, svgd, warm_up
 
 def signatures():
-    return {f"{m.__name__}.{n}": len(o.signatures) for m in (kernels, grids, svgd)
+    return {f"{m.__name__}.{n}": len(o.signatures) for m in (kernels, grids, svgd, sampling)
             for n, o in vars(m).items() if isinstance(o, CPUDispatcher)}
 
 warm_up()
 before = signatures()
 rng = np.random.default_rng(0)
 field = ScanDistanceField.from_points(rng.uniform(-10.0, 10.0, size=(300, 2)), np.zeros(2))
-for gradient in ("numeric", "analytic"):
-    planner = make_planner(PlannerConfig().with_changes(svgd={"gradient": gradient}), rng)
+configs = [PlannerConfig().with_changes(svgd={"gradient": g}) for g in ("numeric", "analytic")]
+configs.append(PlannerConfig(kind="mppi").with_changes(dynamics={"model": "velocity"}))
+for config in configs:
+    planner = make_planner(config, rng)
     state = PlannerState(np.array([0.0, 0.0, -2.0]), np.array([0.5, 0.0, 0.0]))
     for _ in range(3):
         planner.plan(state, np.array([14.0, 1.0, -2.0]), field)
