@@ -122,8 +122,10 @@ class CostParams:
     """Weights of the paper's cost sum_t [dx'Q dx + 0.5 u'R u + w_d / d + C(u)] plus collision.
 
     Q and R are diagonal (north, east, down). ``C(u) = 1 + w_v (|u| - u_max)`` when
-    ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision and
-    adds ``collision_cost`` (far above any detour: a 20 m detour costs ~1e4). ``w_d / d`` uses
+    ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision:
+    it and every later step add ``collision_cost`` (far above any detour: a 20 m detour costs
+    ~1e4), so an early crash costs more than a late one and a quick one no less than a slow
+    one. ``w_d / d`` uses
     ``max(d, min_distance_m)`` so it stays finite.
 
     ``goal_metric``: ``euclidean`` is the paper's dx'Q dx; ``geodesic`` (beyond the paper, the
@@ -152,7 +154,7 @@ class CostParams:
     speed_weight_s_m: float = 100.0  # w_v
     vehicle_radius_m: float = 0.3
     safety_margin_m: float = 0.2
-    collision_cost: float = 1.0e5  # per colliding step
+    collision_cost: float = 1.0e5  # per step from the first collision on
     min_distance_m: float = 0.05
     goal_metric: str = "geodesic"  # cost-to-go; "euclidean": the paper's straight line
     goal_grid_half_width_m: float = 15.0  # covers the 12 m sensor range and the horizon

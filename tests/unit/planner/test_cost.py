@@ -11,6 +11,7 @@ from companion.planner.cost import (
     obstacle_cost,
     speed_cost,
 )
+from companion.planner.kernels import fd_ne_costs
 from companion.planner.mppi import StepContext
 from companion.planner.params import CostParams
 from companion.planner.scp import ScpSvgdPlanner
@@ -36,6 +37,38 @@ def test_obstacle_and_collision_terms():
     d = np.array([[2.0, 0.5, 0.01], [4.0, 4.0, 4.0]])
     np.testing.assert_allclose(obstacle_cost(d, 2.0, 0.05), [1.0 + 4.0 + 40.0, 1.5])
     np.testing.assert_allclose(collision_cost(d, 0.5, 1e5), [2e5, 0.0])
+
+
+def test_a_collision_counts_every_step_from_the_first_contact_on():
+    # in at step 1 and out again: steps 1, 2 and 3 count; a crash at the last step costs one
+    d = np.array([[2.0, 0.4, 1.0, 2.0], [2.0, 2.0, 2.0, 0.1], [0.3, 2.0, 0.3, 2.0]])
+    np.testing.assert_allclose(collision_cost(d, 0.5, 1e5), [3e5, 1e5, 4e5])
+
+
+def test_the_compiled_costs_count_a_crash_as_the_numpy_formula_does():
+    # a sample that crosses the trunk quickly and one that grazes it late: batch_costs (one
+    # pass) against the numpy terms, then the numeric differences against a re-evaluation
+    cost = TrajectoryCost(CostParams())
+    T = 40
+    t = np.arange(T + 1)[:, None] * 0.05
+    tree = CylinderDistance(np.array([[1.0, 0.0, 0.3]]))
+    pos = np.stack([np.concatenate([t * v, 0 * t + e, 0 * t], axis=1)
+                    for v, e in ((3.0, 0.0), (1.0, 0.45), (0.5, 3.0))])
+    ctrl = np.diff(pos, axis=1) / 0.05
+    goal = np.array([5.0, 0.0, 0.0])
+    d, fast = cost.score(pos, ctrl, tree, goal)
+    slow = cost.from_parts(pos, ctrl, cost.distances(pos, tree), goal)
+    np.testing.assert_allclose(fast, slow, rtol=1e-12)
+    first = np.argmax(d[0] <= CostParams().collision_distance_m)
+    assert slow[0] >= (T - first) * CostParams().collision_cost
+    hG = np.array([np.linspace(0.0, 0.3, T)])
+    moved = fd_ne_costs(pos[:, 1:, 0], pos[:, 1:, 1], hG, *cost.kernel_args(tree, None))
+    for axis in (0, 1):
+        shifted = pos.copy()
+        shifted[:, 1:, axis] += hG[0]
+        change = (cost.obstacle_part(cost.distances(shifted, tree))
+                  - cost.obstacle_part(cost.distances(pos, tree)))
+        np.testing.assert_allclose(moved[:, 0, axis], change, rtol=1e-9, atol=1e-6)
 
 
 def test_collision_costs_more_than_a_long_detour():
