@@ -175,7 +175,7 @@ class SupervisorParams:
         False, "engage again when the link returns after a link loss"
     )
     fly_if_offboard_at_start: bool = documented(
-        True, "airborne and already in OFFBOARD / GUIDED when we start: fly at once (true), or "
+        False, "airborne and already in OFFBOARD / GUIDED when we start: fly at once (true), or "
         "wait for the pilot to select that mode again (false: a daemon restarted after a crash "
         "never takes over the GUIDED its killed run left on ArduPilot)"
     )

@@ -282,13 +282,9 @@ def test_sigkill_then_restart_never_grabs_the_airborne_vehicle(tmp_path, timed, 
     the new daemon finds the vehicle airborne and not taken off by it and never asks for
     OFFBOARD / GUIDED. PX4 has left OFFBOARD by then (COM_OF_LOSS_T): zero velocity is
     streamed, waiting for the pilot. ArduPilot is still in GUIDED (its last velocity ran out
-    after GUID_TIMEOUT): with supervisor.fly_if_offboard_at_start false (the example
-    mission's setting; the default true took it over and flew on) nothing is sent."""
-    cfg = tmp_path / "mission.yaml"
-    cfg.write_text((REPO / "configs" / "sim.yaml").read_text().replace(
-        "  reengage_after_link_loss: false\n",
-        "  reengage_after_link_loss: false\n  fly_if_offboard_at_start: false\n"))
-    f = Flight(tmp_path, autopilot, config=cfg)
+    after GUID_TIMEOUT): with supervisor.fly_if_offboard_at_start false (the default since
+    issue 13; true took it over and flew on) nothing is sent."""
+    f = Flight(tmp_path, autopilot)
     second = None
     try:
         f.wait_for_state("FLYING", 90.0)

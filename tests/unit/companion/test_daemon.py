@@ -45,7 +45,11 @@ def status(t, offboard=True, hold=False):
 
 
 class Rig:
-    """Daemon + fake link + kinematic vehicle, advanced in fixed ticks."""
+    """Daemon + fake link + kinematic vehicle, advanced in fixed ticks.
+
+    The vehicle starts airborne in POSCTL; the pilot selects OFFBOARD once, when the daemon
+    first waits for it (as a user hands a flying vehicle to the daemon).
+    """
 
     def __init__(self, params: SupervisorParams | None = None, planner=None, tmp_path=None,
                  control: ControlParams | None = None, csv_log: bool = False):
@@ -53,7 +57,8 @@ class Rig:
         self.link = FakeLink("px4", clock=self.clock)
         self.pos = np.array([0.0, 0.0, -1.5])
         self.vel = np.zeros(3)
-        self.offboard = True
+        self.offboard = False
+        self.handed_over = False
         self.scans_on = True
         self.log_path = None if tmp_path is None else tmp_path / (
             "flight.csv" if csv_log else "flight.jsonl")
@@ -84,8 +89,14 @@ class Rig:
             self.link.inject(ObstacleScan(t, s.bearings_frd_rad, s.ranges_m, "body_frd",
                                           LIDAR.range_min_m, LIDAR.range_max_m))
         d = self.daemon.tick(t)
+        self.pilot(d)
         self.clock.t += dt
         return d
+
+    def pilot(self, d) -> None:
+        """The pilot's one selection of OFFBOARD, when the daemon first waits for it."""
+        if not self.handed_over and d.state is State.WAIT_OFFBOARD:
+            self.offboard = self.handed_over = True
 
     def run_until(self, cond, max_s=30.0):
         d = None

@@ -28,6 +28,7 @@ class ResetRig(td.Rig):
         self.link.inject(ObstacleScan(t, s.bearings_frd_rad, s.ranges_m, "body_frd",
                                       td.LIDAR.range_min_m, td.LIDAR.range_max_m))
         d = self.daemon.tick(t)
+        self.pilot(d)
         self.clock.t += dt
         return d
 

@@ -16,9 +16,9 @@ def mode_commands(link):
 
 
 def test_pilot_takeover_while_engaging_cancels_the_mode_request(monkeypatch):
-    mode = {"now": "offboard"}
+    mode = {"now": None}  # None: the rig's pilot (POSCTL, then OFFBOARD)
     monkeypatch.setattr(td, "status", lambda t, offboard: td.ev.VehicleStatus(
-        *_status_fields(t, mode["now"])))
+        *_status_fields(t, mode["now"] or ("offboard" if offboard else "posctl"))))
     rig = td.Rig(SupervisorParams(hold_after_stale_s=0.2))
     rig.run_until(lambda d: d.state is State.FLYING)
     rig.scans_on = False

@@ -15,27 +15,29 @@ from companion.supervisor import (
     Supervisor,
     SupervisorParams,
 )
-from tests.unit.companion.observations import GOAL, obs
+from tests.unit.companion.observations import GOAL, engage, obs
 
 
 def flying(params: SupervisorParams | None = None, t: float = 0.0) -> Supervisor:
     """A supervisor that has reached FLYING (vehicle already airborne and offboard)."""
     sup = Supervisor(params or SupervisorParams())
-    sup.step(obs(t))
-    d = sup.step(obs(t + 0.05))
+    d = engage(sup, t)
     assert d.state is State.FLYING
     return sup
 
 
 def test_waits_for_link_then_data():
     sup = Supervisor(SupervisorParams())
-    d = sup.step(obs(0.0, link_alive=False))
+    pilot = dict(mode=Mode.OTHER)
+    d = sup.step(obs(0.0, link_alive=False, **pilot))
     assert d.state is State.WAIT_LINK and d.setpoint is Setpoint.NONE
-    d = sup.step(obs(0.1, odometry_age_s=math.inf, scan_age_s=math.inf))
+    d = sup.step(obs(0.1, odometry_age_s=math.inf, scan_age_s=math.inf, **pilot))
     assert d.state is State.WAIT_DATA and d.transition.reason.startswith("reason=link_up")
-    d = sup.step(obs(0.2, scan_age_s=math.inf))
+    d = sup.step(obs(0.2, scan_age_s=math.inf, **pilot))
     assert d.state is State.WAIT_DATA and d.setpoint is Setpoint.NONE
-    d = sup.step(obs(0.3))
+    d = sup.step(obs(0.3, **pilot))
+    assert d.state is State.WAIT_OFFBOARD and d.setpoint is Setpoint.ZERO
+    d = sup.step(obs(0.4))
     assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
 
 
@@ -245,14 +247,16 @@ def test_plan_setpoint_is_clamped():
 def test_every_transition_is_logged_at_warning(caplog):
     sup = Supervisor(SupervisorParams())
     with caplog.at_level("WARNING", logger="companion.supervisor.machine"):
-        sup.step(obs(0.0))
-        sup.step(obs(0.1))
-        sup.step(obs(0.2, mode=Mode.OTHER))
+        sup.step(obs(0.0, mode=Mode.OTHER))
+        sup.step(obs(0.1, mode=Mode.OTHER))
+        sup.step(obs(0.2))
+        sup.step(obs(0.3, mode=Mode.OTHER))
     msgs = [r.getMessage() for r in caplog.records]
     assert msgs == [
         "supervisor from=WAIT_LINK to=WAIT_DATA reason=link_up",
-        "supervisor from=WAIT_DATA to=FLYING reason=already_offboard odom_age_s=0.05 "
-        "scan_age_s=0.05",
+        "supervisor from=WAIT_DATA to=WAIT_OFFBOARD reason=airborne_not_ours mode=other "
+        "odom_age_s=0.05 scan_age_s=0.05",
+        "supervisor from=WAIT_OFFBOARD to=FLYING reason=pilot_selected_offboard",
         "supervisor from=FLYING to=PILOT reason=pilot_takeover mode=other",
     ]
 

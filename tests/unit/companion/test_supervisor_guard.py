@@ -19,7 +19,7 @@ from companion.supervisor import (
 )
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
 from sim_bridge.physics.lidar import LidarParams, cast_scan
-from tests.unit.companion.observations import obs
+from tests.unit.companion.observations import engage, obs
 
 LIM = LimitParams()
 # the trunk of the crash in test_link_drop_reengages_when_configured (forest_a)
@@ -31,8 +31,7 @@ POS = np.array([9.99, 2.21, -0.9])
 
 def flying(params: SupervisorParams | None = None) -> Supervisor:
     sup = Supervisor(params or SupervisorParams())
-    sup.step(obs(0.0))
-    assert sup.step(obs(0.05)).state is State.FLYING
+    assert engage(sup).state is State.FLYING
     return sup
 
 

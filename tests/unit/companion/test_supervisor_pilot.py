@@ -14,7 +14,7 @@ from companion.supervisor import (
     Supervisor,
     SupervisorParams,
 )
-from tests.unit.companion.observations import obs
+from tests.unit.companion.observations import engage, obs
 
 
 @pytest.mark.parametrize("auto_arm", [False, True])
@@ -63,8 +63,7 @@ def test_own_takeoff_still_engages_by_itself():
 def test_link_loss_reengage_from_the_failsafe_mode_is_still_allowed():
     # configured re-engage: PX4's offboard-loss failsafe leaves the vehicle in POSCTL
     sup = Supervisor(SupervisorParams(reengage_after_link_loss=True, prestream_s=0.5))
-    sup.step(obs(0.0))
-    sup.step(obs(0.05))
+    engage(sup)
     assert sup.step(obs(1.0, link_alive=False)).state is State.WAIT_LINK
     sup.step(obs(5.0, mode=Mode.OTHER))
     assert sup.step(obs(5.05, mode=Mode.OTHER)).state is State.PRESTREAM
@@ -76,8 +75,7 @@ def test_link_loss_reengage_from_the_failsafe_mode_is_still_allowed():
 def test_link_loss_sends_zero_velocity_for_a_moment_then_nothing():
     for reengage in (False, True):
         sup = Supervisor(SupervisorParams(reengage_after_link_loss=reengage))
-        sup.step(obs(0.0))
-        sup.step(obs(0.05))
+        engage(sup)
         for t in (1.0, 1.2, 1.45):
             d = sup.step(obs(t, link_alive=False))
             assert d.setpoint is Setpoint.ZERO and np.all(d.vel_ned_m_s == 0.0), (reengage, t)
@@ -98,8 +96,7 @@ def test_approach_limit_uses_the_autopilot_coast_time():
         sup = Supervisor(SupervisorParams())
         sup.use_autopilot(prestream_s=0.0, link_loss_coast_s=coast_s)
         assert sup.params.limits.link_loss_coast_s == 1.3  # configured value untouched
-        sup.step(obs(0.0, **o))
-        d = sup.step(obs(0.05, **o))
+        d = engage(sup, **o)
         assert d.setpoint is Setpoint.PLAN
         speeds[coast_s] = float(d.vel_ned_m_s[0])
         # coasting that long, then braking at link_loss_decel_m_s2, stops before the margin
@@ -116,8 +113,7 @@ def test_altitude_band_is_above_home_not_the_local_origin():
     sup = Supervisor(SupervisorParams())
     o = dict(autopilot_home_ned_m=home, pos_ned_m=np.array([1.0, 0.0, 2.8]),  # 0.2 m above home
              plan_vel_ned_m_s=np.array([1.0, 0.0, 0.5]))  # descending
-    sup.step(obs(0.0, **o))
-    d = sup.step(obs(0.05, **o))
+    d = engage(sup, **o)
     assert d.setpoint is Setpoint.PLAN
     assert d.vel_ned_m_s[2] < 0.0  # below alt_min_m above home: must climb
     o = dict(o, pos_ned_m=np.array([1.0, 0.0, -7.5]),  # 10.5 m above home

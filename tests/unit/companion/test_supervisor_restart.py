@@ -1,13 +1,13 @@
 """A daemon started (or restarted by systemd after a crash) while the vehicle is airborne and
-already in OFFBOARD / GUIDED: with fly_if_offboard_at_start false it is not ours until the
-pilot selects that mode again (ArduPilot stays in GUIDED after our killed run)."""
+already in OFFBOARD / GUIDED: by default (fly_if_offboard_at_start false) it is not ours until
+the pilot selects that mode again (ArduPilot stays in GUIDED after our killed run)."""
 
 from companion.supervisor import Mode, Setpoint, State, Supervisor, SupervisorParams
 from tests.unit.companion.observations import obs
 
 
 def test_offboard_found_at_start_waits_for_a_fresh_selection():
-    sup = Supervisor(SupervisorParams(fly_if_offboard_at_start=False))
+    sup = Supervisor(SupervisorParams())
     sup.step(obs(0.0))
     d = sup.step(obs(0.05))
     assert d.state is State.WAIT_OFFBOARD and "reason=airborne_not_ours" in d.transition.reason
@@ -21,8 +21,8 @@ def test_offboard_found_at_start_waits_for_a_fresh_selection():
     assert d.setpoint is Setpoint.PLAN
 
 
-def test_by_default_offboard_at_start_is_flown_at_once():
-    sup = Supervisor(SupervisorParams())
+def test_offboard_at_start_is_flown_at_once_when_configured():
+    sup = Supervisor(SupervisorParams(fly_if_offboard_at_start=True))
     sup.step(obs(0.0))
     d = sup.step(obs(0.05))
     assert d.state is State.FLYING and "reason=already_offboard" in d.transition.reason

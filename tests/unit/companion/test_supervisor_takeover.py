@@ -12,14 +12,13 @@ from companion.supervisor import (
     Supervisor,
     SupervisorParams,
 )
-from tests.unit.companion.observations import obs
+from tests.unit.companion.observations import engage, obs
 
 
 def to_prestream_from_hold(t0=0.0) -> Supervisor:
     """FLYING -> stale scan -> HOLDING (autopilot in hold) -> scans back -> PRESTREAM."""
     sup = Supervisor(SupervisorParams(hold_after_stale_s=0.0, prestream_s=0.5))
-    sup.step(obs(t0))
-    assert sup.step(obs(t0 + 0.05)).state is State.FLYING
+    assert engage(sup, t0).state is State.FLYING
     sup.step(obs(t0 + 1.0, scan_age_s=1.0))
     assert sup.step(obs(t0 + 1.1, scan_age_s=1.1)).state is State.HOLDING
     assert sup.step(obs(t0 + 1.5, scan_age_s=1.5, mode=Mode.HOLD)).state is State.HOLDING
@@ -52,8 +51,7 @@ def test_pilot_mode_during_engaging_is_a_takeover_and_cancels_the_request():
 
 def test_pilot_takeover_while_flying_cancels_pending_mode_requests():
     sup = Supervisor(SupervisorParams())
-    sup.step(obs(0.0))
-    sup.step(obs(0.05))
+    engage(sup)
     d = sup.step(obs(1.0, mode=Mode.OTHER))
     assert d.state is State.PILOT and d.requests == (Request.CANCEL_MODE,)
 
