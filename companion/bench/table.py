@@ -20,11 +20,9 @@ import csv
 import json
 import logging
 import math
-import os
 import sys
 import time
-from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,15 +30,15 @@ from typing import Any
 import yaml
 from tqdm import tqdm
 
-from companion.bench import metrics, stats
+from companion.bench import executors, metrics, stats
 from companion.bench.episode import FAILURES, EpisodeParams, EpisodeResult, Method, run_episode
 
 log = logging.getLogger(__name__)
 
 DEFAULT_WORLDS = ("forest_a", "forest_b", "forest_c")
 DEFAULT_METHODS_FILE = Path(__file__).resolve().parents[2] / "configs" / "bench" / "methods.yaml"
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-              "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+WALL_TIME_COLUMNS = ("planner_ms_median", "planner_ms_max", "deadline_misses")
+"""The per-flight columns that depend on the machine's load; all others follow the seed."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +65,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--methods-file", type=Path, default=DEFAULT_METHODS_FILE,
                         help="YAML of methods (default: configs/bench/methods.yaml)")
     parser.add_argument("--trials", type=int, default=10, help="flights per world and method")
-    parser.add_argument("--jobs", type=int, default=1, help="worker processes")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="worker processes (process executor), or the CPUs of the local "
+                             "Ray cluster started without --address")
+    parser.add_argument("--executor", choices=executors.EXECUTORS, default="process",
+                        help="where flights run: a local process pool (default) or Ray, one "
+                             "task per flight (pip install 'scp-companion[cluster]')")
+    parser.add_argument("--address", default=None, metavar="ADDR",
+                        help="with --executor ray: an existing cluster (auto, host:6379 or "
+                             "ray://host:10001); default: a local cluster of --jobs CPUs")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the flights already in --out/results.csv (a stopped run's "
+                             "partial file) and fly only the rest; use the same options")
     parser.add_argument("--reference", default=None, metavar="NAME",
                         help="the method every other row is tested against (paired, exact "
                              "McNemar; default: the first method, SCP-MPPI in methods.yaml)")
@@ -91,6 +100,8 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"--trials must be >= 1, got {args.trials}")
         if args.jobs < 1:
             raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+        if args.address is not None and args.executor != "ray":
+            raise ValueError("--address needs --executor ray")
         if args.reference is not None and args.reference not in methods:
             raise ValueError(f"--reference {args.reference!r} is not among the methods")
     except ValueError as exc:
@@ -102,14 +113,34 @@ def main(args: argparse.Namespace) -> int:
         print(f"scp-bench table: --stuck-window-s: {exc}", file=sys.stderr)
         return 2
     jobs = build_jobs(worlds, methods, args.trials, args.seed, params)
-    wall0 = time.monotonic()
-    results = run_jobs(jobs, args.jobs, progress=sys.stderr)
-    wall_s = time.monotonic() - wall0
+    try:
+        executors.require(args.executor)
+    except executors.ExecutorError as exc:
+        print(f"scp-bench table: {exc}", file=sys.stderr)
+        return 2
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    summary = summarize([r.row() for r in results], [w.name for w in worlds], list(methods),
-                        args.reference)
-    write_csv(out / "results.csv", results)
+    csv_path = out / "results.csv"
+    kept = resume_rows(csv_path, jobs) if args.resume else {}
+    todo = [j for j in jobs if job_key(j) not in kept]
+    if args.resume:
+        print(f"scp-bench table: --resume: {len(kept)} of {len(jobs)} flights already in "
+              f"{csv_path}, {len(todo)} to fly", file=sys.stderr)
+    partial = PartialCsv(csv_path, list(kept.values()))
+    wall0 = time.monotonic()
+    try:
+        results = run_jobs(todo, args.jobs, progress=sys.stderr, executor=args.executor,
+                           address=args.address, on_result=lambda r: partial.add(r.row()))
+    except executors.ExecutorError as exc:
+        print(f"scp-bench table: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        partial.close()
+    wall_s = time.monotonic() - wall0
+    flown = {job_key(j): r.row() for j, r in zip(todo, results, strict=True)}
+    rows = [kept.get(job_key(j)) or flown[job_key(j)] for j in jobs]
+    summary = summarize(rows, [w.name for w in worlds], list(methods), args.reference)
+    write_csv(csv_path, rows)
     write_summary_csv(out / "summary.csv", summary)
     settings = {
         "command": " ".join(["scp-bench", *sys.argv[1:]]),
@@ -118,18 +149,19 @@ def main(args: argparse.Namespace) -> int:
                              "limits": m.limits}
                     for m in methods.values()},
         "trials": args.trials, "jobs": args.jobs, "seed": args.seed, "wall_time_s": wall_s,
+        "executor": args.executor, "resumed_flights": len(kept),
         "episode": params.__dict__,
     }
-    write_json(out / "results.json", results, summary, settings)
+    write_json(out / "results.json", rows, summary, settings)
     (out / "table.md").write_text(format_table(summary, methods, [w.name for w in worlds]))
     if not args.no_figures:
         from companion.bench import figures
 
-        for world in worlds:
+        for world in worlds:  # paths are not in results.csv: the flights of this run only
             figures.world_figure(out / f"{world.name}.png", world,
                                  [r for r in results if r.world == world.name], methods)
-    print(f"{len(results)} flights in {wall_s:.1f} s wall time; outputs in {out}",
-          file=sys.stderr)
+    print(f"{len(results)} flights in {wall_s:.1f} s wall time ({args.executor} executor)"
+          f"{f', {len(kept)} resumed' if kept else ''}; outputs in {out}", file=sys.stderr)
     print((out / "table.md").read_text())
     return 0
 
@@ -203,49 +235,44 @@ def build_jobs(worlds: Sequence[Any], methods: dict[str, Method], trials: int, s
             for w in worlds for m in methods.values() for t in range(trials)]
 
 
+def job_key(job: Job) -> tuple[Any, ...]:
+    """The :func:`flight_key` of a job's flight."""
+    return job.world.name, job.method.name, job.trial, job.seed
+
+
+def resume_rows(path: Path, jobs: Sequence[Job]) -> dict[tuple[Any, ...], dict[str, Any]]:
+    """The flights of ``jobs`` already in a (partial) results.csv, by key; none when the file
+    does not exist. Resume with the options of the first run: only the key is checked."""
+    if not path.exists():
+        return {}
+    previous = {flight_key(r): r for r in read_csv(path)}
+    return {job_key(j): previous[job_key(j)] for j in jobs if job_key(j) in previous}
+
+
 def run_job(job: Job) -> EpisodeResult:
     """Top-level (spawn-safe) worker entry point."""
     return run_episode(job.world, job.method, job.trial, job.seed, job.params,
                        keep_snapshot=job.keep_snapshot)
 
 
-def _single_thread_numpy() -> None:
-    for name in THREAD_ENV:
-        os.environ[name] = "1"
-
-
-def run_jobs(jobs: Sequence[Job], workers: int, progress=None) -> list[EpisodeResult]:
-    """Run all jobs (in ``workers`` spawned processes when > 1); results in job order."""
+def run_jobs(jobs: Sequence[Job], workers: int, progress: Any = None, executor: str = "process",
+             address: str | None = None,
+             on_result: Callable[[EpisodeResult], None] | None = None) -> list[EpisodeResult]:
+    """Run all jobs on ``executor`` (:mod:`companion.bench.executors`); results in job order,
+    each also passed to ``on_result`` as it finishes, with a progress bar on ``progress``."""
     bar = tqdm(total=len(jobs), file=progress, disable=progress is None, unit="flight",
                dynamic_ncols=True)
-    results: list[EpisodeResult | None] = [None] * len(jobs)
-    if workers == 1:
-        for i, job in enumerate(jobs):
-            results[i] = run_job(job)
-            bar.update()
-    else:
-        import multiprocessing
 
-        saved = {n: os.environ.get(n) for n in THREAD_ENV}
-        _single_thread_numpy()  # inherited by the spawned workers before they import numpy
-        try:
-            # The heaviest jobs (large K) first, so the pool does not end on a long straggler.
-            order = sorted(range(len(jobs)), key=lambda i: -_job_cost(jobs[i]))
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                     initializer=_single_thread_numpy) as pool:
-                futures = {pool.submit(run_job, jobs[i]): i for i in order}
-                for fut in as_completed(futures):
-                    results[futures[fut]] = fut.result()
-                    bar.update()
-        finally:
-            for n, v in saved.items():
-                if v is None:
-                    os.environ.pop(n, None)
-                else:
-                    os.environ[n] = v
-    bar.close()
-    return [r for r in results if r is not None]
+    def finished(_: int, result: EpisodeResult) -> None:
+        if on_result is not None:
+            on_result(result)
+        bar.update()
+
+    try:
+        return executors.run_all(run_job, jobs, executor=executor, workers=workers,
+                                 address=address, cost=_job_cost, on_result=finished)
+    finally:
+        bar.close()
 
 
 def _job_cost(job: Job) -> float:
@@ -416,9 +443,8 @@ def write_summary_csv(path: Path, summary: Sequence[dict[str, Any]]) -> None:
             writer.writerow(row)
 
 
-def write_csv(path: Path, results: Sequence[EpisodeResult]) -> None:
-    """One row per flight."""
-    rows = [r.row() for r in results]
+def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    """One row per flight (:meth:`EpisodeResult.row`)."""
     with open(path, "w", newline="") as f:
         if not rows:
             return
@@ -427,7 +453,80 @@ def write_csv(path: Path, results: Sequence[EpisodeResult]) -> None:
         writer.writerows(rows)
 
 
-def write_json(path: Path, results: Sequence[EpisodeResult], summary: Sequence[dict[str, Any]],
+class PartialCsv:
+    """``results.csv`` written one flight at a time as flights finish (flushed), so a run that
+    is stopped can be resumed from it; rewritten in job order by :func:`write_csv` at the end."""
+
+    def __init__(self, path: Path, keep: Sequence[dict[str, Any]]) -> None:
+        self._path = path
+        self._file = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
+        self._writer: csv.DictWriter | None = None
+        for row in keep:
+            self.add(row)
+
+    def add(self, row: dict[str, Any]) -> None:
+        if self._writer is None:
+            self._writer = csv.DictWriter(self._file, fieldnames=list(row))
+            self._writer.writeheader()
+        self._writer.writerow(row)
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+_INT_COLUMNS = {"trial", "seed", "deadline_misses", "planner_steps", "planner_errors"}
+_STR_COLUMNS = {"world", "method", "failure"}
+
+
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    """The flights of a (possibly partial) ``results.csv`` with their types back; a row cut
+    short when the run was stopped mid-write is left out."""
+    rows = []
+    with open(path, newline="") as f:
+        for raw in csv.DictReader(f):
+            try:
+                row: dict[str, Any] = {}
+                for key, text in raw.items():
+                    if key is None or text is None:
+                        raise ValueError("short row")
+                    if key in _STR_COLUMNS:
+                        row[key] = text
+                    elif key == "success":
+                        row[key] = {"True": True, "False": False}[text]
+                    elif key in _INT_COLUMNS:
+                        row[key] = int(text)
+                    else:
+                        row[key] = float(text)
+            except (ValueError, KeyError):
+                continue
+            rows.append(row)
+    return rows
+
+
+def flight_key(row: dict[str, Any]) -> tuple[Any, ...]:
+    """What identifies a flight across runs: world, method, trial and run seed."""
+    return row["world"], row["method"], int(row["trial"]), int(row["seed"])
+
+
+def seeded_differences(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]]) -> list[str]:
+    """Where two runs' flights differ in anything but the wall-time columns (empty: the same
+    results); for checking that a seed gives the same table on every executor."""
+    diffs = []
+    by_key = {flight_key(r): r for r in b}
+    if len(by_key) != len(a) or {flight_key(r) for r in a} != set(by_key):
+        diffs.append(f"different flights: {len(a)} against {len(b)}")
+    for row in a:
+        other = by_key.get(flight_key(row))
+        if other is None:
+            continue
+        for key, value in row.items():
+            if key not in WALL_TIME_COLUMNS and other.get(key) != value:
+                diffs.append(f"{flight_key(row)} {key}: {value!r} != {other.get(key)!r}")
+    return diffs
+
+
+def write_json(path: Path, rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]],
                settings: dict[str, Any]) -> None:
     """Rows, summaries and settings; non-finite numbers become null."""
     def clean(v: Any) -> Any:
@@ -439,5 +538,5 @@ def write_json(path: Path, results: Sequence[EpisodeResult], summary: Sequence[d
             return [clean(x) for x in v]
         return v
 
-    doc = {"settings": settings, "summary": list(summary), "flights": [r.row() for r in results]}
+    doc = {"settings": settings, "summary": list(summary), "flights": list(rows)}
     path.write_text(json.dumps(clean(doc), indent=1, default=str) + "\n")

@@ -1,0 +1,124 @@
+"""Where the bench's flights run: one process, a local process pool, or a Ray cluster.
+
+Every executor calls the same top-level function on the same picklable jobs and reports each
+result the moment it is back (``on_result(index, result)``, for the progress bar and the
+partial ``results.csv`` a run can be resumed from); the returned list is in job order, so the
+outputs do not depend on which executor ran the flights or in which order they finished.
+
+Ray is optional (``pip install 'scp-companion[cluster]'``) and imported only for
+``executor="ray"``. Each flight is one task of one CPU; a task whose worker dies (node lost,
+process killed) is re-run up to ``RAY_MAX_RETRIES`` times by Ray, so its flight is not lost;
+an exception raised by the flight itself is not retried (it would fail the same way).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+EXECUTORS = ("process", "ray")
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+              "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+RAY_MAX_RETRIES = 3
+RAY_MISSING = ("the ray executor needs Ray: pip install 'scp-companion[cluster]' "
+               "(or pip install 'ray>=2.9,<3')")
+
+
+class ExecutorError(RuntimeError):
+    """The executor cannot start (Ray missing, cluster unreachable); the message says why."""
+
+
+def single_thread_numpy() -> None:
+    """One BLAS/OpenMP thread per worker: the flights are the parallelism."""
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
+
+
+def run_all(fn: Callable[[Any], Any], jobs: Sequence[Any], *, executor: str = "process",
+            workers: int = 1, address: str | None = None,
+            cost: Callable[[Any], float] | None = None,
+            on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+    """``[fn(job) for job in jobs]`` on the chosen executor, in job order.
+
+    ``workers``: processes of the pool (1: in this process), or the CPUs of the local Ray
+    cluster started when Ray is not initialised yet and no ``address`` is given; ``address``:
+    an existing Ray cluster (``ray.init(address=...)``, e.g. ``auto`` or ``ray://host:10001``).
+    ``cost``: heavier jobs are submitted first so a run does not end on a long straggler.
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    order = sorted(range(len(jobs)), key=lambda i: -cost(jobs[i])) if cost else range(len(jobs))
+    results: list[Any] = [None] * len(jobs)
+
+    def done(i: int, result: Any) -> None:
+        results[i] = result
+        if on_result is not None:
+            on_result(i, result)
+
+    if executor == "ray":
+        _run_ray(fn, jobs, list(order), workers, address, done)
+    elif workers == 1:
+        for i in range(len(jobs)):
+            done(i, fn(jobs[i]))
+    else:
+        _run_pool(fn, jobs, list(order), workers, done)
+    return results
+
+
+def _run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], workers: int,
+              done: Callable[[int, Any], None]) -> None:
+    saved = {n: os.environ.get(n) for n in THREAD_ENV}
+    single_thread_numpy()  # inherited by the spawned workers before they import numpy
+    try:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                 initializer=single_thread_numpy) as pool:
+            futures = {pool.submit(fn, jobs[i]): i for i in order}
+            for fut in as_completed(futures):
+                done(futures[fut], fut.result())
+    finally:
+        for n, v in saved.items():
+            if v is None:
+                os.environ.pop(n, None)
+            else:
+                os.environ[n] = v
+
+
+def _run_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], workers: int,
+             address: str | None, done: Callable[[int, Any], None]) -> None:
+    require("ray")
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        try:
+            ray.init(address=address, num_cpus=None if address else workers,
+                     include_dashboard=False, log_to_driver=False,
+                     runtime_env={"env_vars": dict.fromkeys(THREAD_ENV, "1")})
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise ExecutorError(f"cannot reach the Ray cluster at {address!r}: {exc}") from None
+    try:
+        task = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES, retry_exceptions=False)(fn)
+        pending = {task.remote(jobs[i]): i for i in order}
+        while pending:  # stream each result back as it finishes
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                done(pending.pop(ref), ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def require(executor: str) -> None:
+    """ExecutorError (saying how to install it) when the executor's engine is missing; checked
+    before a run touches its outputs."""
+    if executor == "ray":
+        try:
+            import ray  # noqa: F401
+        except ModuleNotFoundError as exc:
+            if exc.name != "ray":
+                raise
+            raise ExecutorError(RAY_MISSING) from None
