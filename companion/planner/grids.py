@@ -29,11 +29,10 @@ _NONE = -1  # no site in the grid
 
 
 @njit(cache=True, nogil=True)
-def nearest_site(site):
-    """Flat index (ni, nj) int32 of the nearest True node of ``site`` (ni, nj) by Euclidean
-    distance in cells (ties go to one of the nearest), -1 everywhere when there is no site;
-    returned as the transposed view of an (nj, ni) array: the second pass runs along the
-    columns, stored contiguously."""
+def _site_rows(site):
+    """Pass 1 of the transform, along each row that holds a site: those rows (R,), and per
+    column j and site row r the squared distance g[j, r] to the nearest site in that row and
+    that site's column gcol[j, r] (stored per column, contiguous for pass 2)."""
     ni, nj = site.shape
     rows = np.empty(ni, dtype=np.int64)  # the rows that hold a site: the only parabolas
     R = 0
@@ -43,11 +42,6 @@ def nearest_site(site):
                 rows[R] = i
                 R += 1
                 break
-    index = np.full((nj, ni), _NONE, dtype=np.int32)
-    if R == 0:
-        return index.T
-    # pass 1, along each site row: squared distance to the nearest site in the row and its
-    # column, stored per column (g[j] contiguous) for pass 2
     g = np.empty((nj, R))
     gcol = np.empty((nj, R), dtype=np.int32)
     left = np.empty(nj, dtype=np.int32)
@@ -69,34 +63,64 @@ def nearest_site(site):
             else:
                 g[j, r] = float((j - lj) * (j - lj))
                 gcol[j, r] = lj
-    # pass 2, along each column: lower envelope of the parabolas (i - rows[r])^2 + g[j, r]
-    v = np.empty(R, dtype=np.int64)  # envelope: indices r
-    z = np.empty(R + 1)
-    for j in range(nj):
-        f = g[j]
-        k = 0
-        v[0] = 0
-        z[0] = -np.inf
-        z[1] = np.inf
-        for r in range(1, R):
-            q = rows[r]
-            fq = f[r] + q * q
+    return rows[:R], g, gcol
+
+
+@njit(cache=True, inline="always")
+def _envelope(f, rows, v, z):
+    """Pass 2 for one column: the lower envelope of the parabolas (i - rows[r])^2 + f[r] into
+    v (its parabolas r, in order) and z (parabola v[k] is lowest over z[k] < i <= z[k+1]);
+    returns how many parabolas it holds."""
+    k = 0
+    v[0] = 0
+    z[0] = -np.inf
+    z[1] = np.inf
+    for r in range(1, rows.shape[0]):
+        q = rows[r]
+        fq = f[r] + q * q
+        p = rows[v[k]]
+        s = (fq - (f[v[k]] + p * p)) / (2.0 * (q - p))
+        while s <= z[k]:  # z[0] = -inf ends it
+            k -= 1
             p = rows[v[k]]
             s = (fq - (f[v[k]] + p * p)) / (2.0 * (q - p))
-            while s <= z[k]:  # z[0] = -inf ends it
-                k -= 1
-                p = rows[v[k]]
-                s = (fq - (f[v[k]] + p * p)) / (2.0 * (q - p))
-            k += 1
-            v[k] = r
-            z[k] = s
-            z[k + 1] = np.inf
-        k = 0
-        for i in range(ni):
-            while z[k + 1] < i:
-                k += 1
+        k += 1
+        v[k] = r
+        z[k] = s
+        z[k + 1] = np.inf
+    return k + 1
+
+
+@njit(cache=True, inline="always")
+def _segment(z, k, n):
+    """The nodes i (lo, hi + 1) of a column whose nearest parabola is the envelope's k-th:
+    z[k] < i <= z[k + 1], within [0, n)."""
+    lo = 0 if z[k] < 0.0 else int(z[k]) + 1
+    hi = n - 1 if z[k + 1] >= n - 1 else math.floor(z[k + 1])
+    return lo, hi + 1
+
+
+@njit(cache=True, nogil=True)
+def nearest_site(site):
+    """Flat index (ni, nj) int32 of the nearest True node of ``site`` (ni, nj) by Euclidean
+    distance in cells (ties go to one of the nearest), -1 everywhere when there is no site;
+    returned as the transposed view of an (nj, ni) array: the second pass runs along the
+    columns, stored contiguously."""
+    ni, nj = site.shape
+    index = np.full((nj, ni), _NONE, dtype=np.int32)
+    rows, g, gcol = _site_rows(site)
+    R = rows.shape[0]
+    if R == 0:
+        return index.T
+    v = np.empty(R, dtype=np.int64)
+    z = np.empty(R + 1)
+    for j in range(nj):
+        for k in range(_envelope(g[j], rows, v, z)):
             r = v[k]
-            index[j, i] = rows[r] * nj + gcol[j, r]
+            c = rows[r] * nj + gcol[j, r]
+            lo, hi = _segment(z, k, ni)
+            for i in range(lo, hi):
+                index[j, i] = c
     return index.T
 
 
@@ -105,7 +129,8 @@ def point_distance_grid(points_g, n):
     """Node values (n, n) float32, in grid units, of the scan field: for each node the exact
     distance to the point in the nearest occupied cell (a cell holds the last point rounded
     into it). points_g (P, 2): sensed points in grid units (north, east); points outside the
-    grid are dropped. With no point inside, every value is inf."""
+    grid are dropped. With no point inside, every value is inf. The nearest cell is
+    ``nearest_site``'s, the distance taken as its pass 2 finds it (no index array)."""
     site = np.zeros((n, n), dtype=np.bool_)
     pn = np.empty(n * n)  # read only at occupied cells
     pe = np.empty(n * n)
@@ -119,16 +144,24 @@ def point_distance_grid(points_g, n):
         site[i, j] = True
         pn[i * n + j] = a
         pe[i * n + j] = b
-    index = nearest_site(site)
     values = np.empty((n, n), dtype=np.float32)
-    for j in range(n):  # index is stored column by column
-        for i in range(n):
-            c = index[i, j]
-            if c == _NONE:
-                values[i, j] = np.inf
-            else:
-                dn, de = i - pn[c], j - pe[c]
-                values[i, j] = math.sqrt(dn * dn + de * de)
+    rows, g, gcol = _site_rows(site)
+    R = rows.shape[0]
+    if R == 0:
+        values[:] = np.inf
+        return values
+    v = np.empty(R, dtype=np.int64)
+    z = np.empty(R + 1)
+    for j in range(n):
+        for k in range(_envelope(g[j], rows, v, z)):  # a run of nodes shares its point
+            r = v[k]
+            c = rows[r] * n + gcol[j, r]
+            a, de = pn[c], j - pe[c]
+            de2 = de * de
+            lo, hi = _segment(z, k, n)
+            for i in range(lo, hi):
+                dn = i - a
+                values[i, j] = math.sqrt(dn * dn + de2)
     return values
 
 
@@ -212,9 +245,19 @@ def grid_dijkstra(free, n, seeds, seed_cells, factor):
         if free[c]:
             fmin = min(fmin, factor[c])
             fmax = max(fmax, factor[c])
-    dist = np.full(cells, np.inf)
     if not fmin < np.inf:
-        return dist
+        return np.full(cells, np.inf)
+    # the grid padded by one blocked node all round, so no neighbour needs a bounds check;
+    # state: 0 blocked, 1 free, 2 final
+    W = n + 2
+    state = np.zeros(W * W, dtype=np.uint8)
+    pfactor = np.zeros(W * W)
+    for i in range(n):
+        for j in range(n):
+            if free[i * n + j]:
+                state[(i + 1) * W + j + 1] = 1
+                pfactor[(i + 1) * W + j + 1] = factor[i * n + j]
+    dist = np.full(W * W, np.inf)
     width = fmin  # every step is at least 1 cell long
     ring = int(_SQRT2 * fmax / width) + 2
     head = np.full(ring, -1, dtype=np.int64)
@@ -222,11 +265,12 @@ def grid_dijkstra(free, n, seeds, seed_cells, factor):
     nxt = np.empty(capacity, dtype=np.int64)
     item = np.empty(capacity, dtype=np.int64)
     count = 0
-    done = np.zeros(cells, dtype=np.bool_)
     order = np.argsort(seed_cells)
     next_seed = 0
     live = 0  # entries in the ring
     bucket = 0
+    axial = (1, -1, W, -W)
+    diagonal = ((W + 1, W, 1), (W - 1, W, -1), (-W + 1, -W, 1), (-W - 1, -W, -1))
     while True:
         if live == 0:  # jump to the next seed
             while next_seed < order.shape[0] and not free[seeds[order[next_seed]]]:
@@ -238,9 +282,9 @@ def grid_dijkstra(free, n, seeds, seed_cells, factor):
             s = order[next_seed]
             if int(seed_cells[s] / width) > bucket:
                 break
-            node = seeds[s]
+            node = (seeds[s] // n + 1) * W + seeds[s] % n + 1
             next_seed += 1
-            if free[node] and seed_cells[s] < dist[node]:
+            if state[node] == 1 and seed_cells[s] < dist[node]:
                 dist[node] = seed_cells[s]
                 count = _push(head, nxt, item, count, bucket % ring, node)
                 live += 1
@@ -251,34 +295,33 @@ def grid_dijkstra(free, n, seeds, seed_cells, factor):
             node = item[entry]
             entry = nxt[entry]
             live -= 1
-            if done[node]:
+            if state[node] == 2:
                 continue
-            done[node] = True
+            state[node] = 2
             d = dist[node]
-            i, j = node // n, node % n
-            for di in range(-1, 2):
-                for dj in range(-1, 2):
-                    if di == 0 and dj == 0:
-                        continue
-                    a, b = i + di, j + dj
-                    if a < 0 or a >= n or b < 0 or b >= n:
-                        continue
-                    nb = a * n + b
-                    if done[nb] or not free[nb]:
-                        continue
-                    if di != 0 and dj != 0:
-                        if not (free[a * n + j] and free[i * n + b]):
-                            continue
-                        step = _SQRT2
-                    else:
-                        step = 1.0
-                    nd = d + step * 0.5 * (factor[node] + factor[nb])
+            f = pfactor[node]
+            for off in axial:
+                nb = node + off
+                if state[nb] == 1:
+                    nd = d + 0.5 * (f + pfactor[nb])
+                    if nd < dist[nb]:
+                        dist[nb] = nd
+                        count = _push(head, nxt, item, count, int(nd / width) % ring, nb)
+                        live += 1
+            for off, side_a, side_b in diagonal:  # open only past two free nodes
+                nb = node + off
+                if state[nb] == 1 and state[node + side_a] != 0 and state[node + side_b] != 0:
+                    nd = d + _SQRT2 * 0.5 * (f + pfactor[nb])
                     if nd < dist[nb]:
                         dist[nb] = nd
                         count = _push(head, nxt, item, count, int(nd / width) % ring, nb)
                         live += 1
         bucket += 1
-    return dist
+    out = np.empty(cells)
+    for i in range(n):
+        for j in range(n):
+            out[i * n + j] = dist[(i + 1) * W + j + 1]
+    return out
 
 
 def warm_up() -> None:

@@ -55,6 +55,26 @@ def test_point_distance_grid_is_the_distance_to_the_nearest_cells_point(seed):
                                np.linalg.norm(np.rint(kept) - kept, axis=1), atol=0.75)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_point_distance_grid_takes_nearest_sites_cell(seed):
+    """The fused pass 2 picks the same cell as nearest_site, so the field is bit for bit the
+    one computed from its index array."""
+    rng = np.random.default_rng(seed)
+    n = 70
+    pts = rng.uniform(-3.0, n + 3.0, size=(rng.integers(1, 400), 2))
+    ij = np.rint(pts).astype(int)
+    keep = np.all((ij >= 0) & (ij < n), axis=1)
+    cell_point = np.zeros((n * n, 2))
+    site = np.zeros((n, n), dtype=bool)
+    for (i, j), p in zip(ij[keep], pts[keep], strict=True):  # the last point of a cell wins
+        site[i, j] = True
+        cell_point[i * n + j] = p
+    index = nearest_site(site)
+    nodes = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), axis=-1)
+    want = np.sqrt(((nodes - cell_point[index]) ** 2).sum(axis=-1)).astype(np.float32)
+    np.testing.assert_array_equal(point_distance_grid(pts, n), want)
+
+
 def test_point_distance_grid_without_points_inside():
     assert np.isinf(point_distance_grid(np.array([[-10.0, 3.0]]), 8)).all()
     assert np.isinf(point_distance_grid(np.zeros((0, 2)), 8)).all()
