@@ -1,5 +1,20 @@
-"""A speed sweep from one `scp-bench table` run: success, average speed and clearance per
-world group against the planner's ``cost.speed_max_m_s`` (issue 10, docs/results.md "Speed").
+"""Sweeps: `scp-bench sweep` flies a grid of settings; ``python -m companion.bench.sweep``
+re-reads a speed sweep from `scp-bench table` runs.
+
+    scp-bench sweep --set planner.mppi.num_samples=50,100,200 --set planner.svgd.iterations=1,3 \\
+        --random-worlds 50 --trials 1 [--executor ray] --out DIR
+
+flies the cartesian grid of the ``--set`` values (keys ``planner.*``, ``perception.*``,
+``limits.*`` of a method; values parsed as YAML) applied to the base method (``--methods``,
+default the first of the methods file) over the chosen worlds (presets, ``--random-worlds``,
+``--lattice-worlds``), with every option of `scp-bench table` (executor, resume, seed). It
+writes ``results.csv`` / ``results.json`` (every flight), ``sweep.md`` and ``summary.csv``
+(one row per setting, pooled over the worlds, with 95 % intervals and the exact McNemar test
+against the first setting) and ``grid.png`` (success and average speed against each swept
+parameter, one line per value of the others).
+
+The speed sweep of issue 10 (docs/results.md "Speed"): success, average speed and clearance
+per world group against the planner's ``cost.speed_max_m_s``:
 
     python -m companion.bench.sweep docs/table1/speed/results.json \\
         --group presets=forest_a,forest_b,forest_c --group random=random_0,... --out DIR
@@ -12,6 +27,8 @@ speed) and ``sweep.png`` (three panels, matplotlib, imported only when drawing) 
 from __future__ import annotations
 
 import argparse
+import copy
+import itertools
 import json
 import math
 import sys
@@ -19,7 +36,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from companion.bench import metrics
+import yaml
+
+from companion.bench import metrics, table
+from companion.bench.episode import Method
 
 _COLORS = {"presets": "tab:red", "random": "tab:blue", "dense": "tab:green", "all": "k"}
 
@@ -154,6 +174,205 @@ def main(argv: Sequence[str] | None = None) -> int:
     sweep_figure(args.out / "sweep.png", rows, args.title)
     print(format_markdown(rows))
     return 0
+
+
+SET_SECTIONS = ("planner", "perception", "limits")
+
+
+def parse_set(spec: str) -> tuple[str, list[Any]]:
+    """``planner.mppi.num_samples=50,100`` -> ``("planner.mppi.num_samples", [50, 100])``;
+    each value is parsed as YAML (numbers, booleans, strings); ValueError naming the spec."""
+    key, sep, values = spec.partition("=")
+    parts = key.strip().split(".")
+    if not sep or not values or len(parts) < 2 or parts[0] not in SET_SECTIONS or not all(parts):
+        raise ValueError(f"--set {spec!r}: expected SECTION.KEY=V1,V2,... with SECTION one of "
+                         f"{', '.join(SET_SECTIONS)}")
+    try:
+        parsed = [yaml.safe_load(v) for v in values.split(",")]
+    except yaml.YAMLError as exc:
+        raise ValueError(f"--set {spec!r}: {exc}") from None
+    if len(set(map(repr, parsed))) != len(parsed):
+        raise ValueError(f"--set {spec!r}: a value appears twice")
+    return key.strip(), parsed
+
+
+def grid(sets: Sequence[tuple[str, Sequence[Any]]]) -> list[dict[str, Any]]:
+    """The cartesian product of the ``--set`` values, the last key varying fastest."""
+    keys = [k for k, _ in sets]
+    if len(set(keys)) != len(keys):
+        raise ValueError("a --set key appears twice")
+    return [dict(zip(keys, combo, strict=True))
+            for combo in itertools.product(*(values for _, values in sets))]
+
+
+def setting_name(point: dict[str, Any]) -> str:
+    """``mppi.num_samples=50,svgd.iterations=1`` (planner keys without their prefix)."""
+    return ",".join(f"{k.removeprefix('planner.')}={v}" for k, v in point.items())
+
+
+def grid_methods(base: Method, points: Sequence[dict[str, Any]]) -> dict[str, Method]:
+    """One method per grid point: ``base`` with the point's values set; ValueError naming the
+    setting when the planner, perception or limits reject it."""
+    out = {}
+    for point in points:
+        sections = {name: copy.deepcopy(getattr(base, name)) for name in SET_SECTIONS}
+        for key, value in point.items():
+            section, *path = key.split(".")
+            node = sections[section]
+            for part in path[:-1]:
+                node = node.setdefault(part, {})
+                if not isinstance(node, dict):
+                    raise ValueError(f"--set {key}: {part} is not a section")
+            node[path[-1]] = value
+        name = f"{base.name}[{setting_name(point)}]"
+        method = Method(name=name, label=name, **sections)
+        try:
+            method.config()
+            method.perception_params()
+            method.limit_params()
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{setting_name(point)}: {exc}") from None
+        out[name] = method
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The `scp-bench sweep` options: those of `scp-bench table` plus ``--set``."""
+    table.add_arguments(parser)
+    parser.add_argument("--set", dest="sets", action="append", required=True,
+                        metavar="KEY=V1,V2", help="a swept setting of the base method "
+                        "(--methods, default here: the first of --methods-file), e.g. "
+                        "planner.mppi.num_samples=50,100,200; repeat for a grid")
+
+
+def run(args: argparse.Namespace) -> int:
+    """`scp-bench sweep`; 0 on success, 2 on bad arguments, input files or executor."""
+    try:
+        known = table.load_methods(args.methods_file)
+        bases = table.select_methods(known, args.methods or [next(iter(known))])
+        sets = [parse_set(spec) for spec in args.sets]
+        points = grid(sets)
+        methods: dict[str, Method] = {}
+        for base in bases.values():
+            methods.update(grid_methods(base, points))
+        if args.reference is not None and args.reference not in methods:
+            raise ValueError(f"--reference {args.reference!r} is not a grid point; choose "
+                             f"from {', '.join(methods)}")
+        worlds, params = table.check_run_arguments(args)
+        jobs = table.build_jobs(worlds, methods, args.trials, args.seed, params)
+        rows, _, kept, wall_s = table.fly(jobs, args)
+    except (ValueError, table.executors.ExecutorError) as exc:
+        print(f"scp-bench sweep: {exc}", file=sys.stderr)
+        return 2
+    names = [w.name for w in worlds]
+    pooled = table.ALL_WORLDS if len(names) > 1 else names[0]
+    summary = [s for s in table.summarize(rows, names, list(methods), args.reference)
+               if s["world"] == pooled]
+    point_of = {name: {**p, "method": b} for b in bases for p, name in
+                zip(points, grid_methods(bases[b], points), strict=True)}
+    for s in summary:
+        s["setting"] = point_of[s["method"]]
+    out: Path = args.out
+    table.write_summary_csv(out / "summary.csv", summary)
+    settings = {
+        "command": " ".join(["scp-bench", *sys.argv[1:]]), "worlds": names,
+        "grid": dict(sets), "base_methods": list(bases),
+        "methods": {m.name: {"planner": m.planner, "perception": m.perception,
+                             "limits": m.limits} for m in methods.values()},
+        "trials": args.trials, "jobs": args.jobs, "seed": args.seed, "wall_time_s": wall_s,
+        "executor": args.executor, "resumed_flights": len(kept), "episode": params.__dict__,
+    }
+    table.write_json(out / "results.json", rows, summary, settings)
+    keys = [k for k, _ in sets]
+    (out / "sweep.md").write_text(format_grid(summary, keys, len(names)))
+    if not args.no_figures:
+        grid_figure(out / "grid.png", summary, keys)
+    print(f"{len(rows) - len(kept)} flights in {wall_s:.1f} s wall time ({args.executor} "
+          f"executor){f', {len(kept)} resumed' if kept else ''}; outputs in {out}",
+          file=sys.stderr)
+    print((out / "sweep.md").read_text())
+    return 0
+
+
+def format_grid(summary: Sequence[dict[str, Any]], keys: Sequence[str], worlds: int) -> str:
+    """Markdown: one row per setting, pooled over the worlds, with 95 % intervals."""
+    bases = list(dict.fromkeys(s["setting"]["method"] for s in summary))
+    head = (["method"] if len(bases) > 1 else []) + [k.removeprefix("planner.") for k in keys]
+    lines = ["| " + " | ".join(head) + " | flights | SR [%] | vs ref (ref only / this only, p) "
+             "| FT [s] | AS [m/s] | fail c/s/t | clearance [m] (worst) | jerk [m/s^3] "
+             "| ms/step |",
+             "|" + "---|" * len(head) + "---:|---:|:---:|---:|---:|:---:|---:|---:|---:|"]
+    for s in summary:
+        cells = ([s["setting"]["method"]] if len(bases) > 1 else []) + [
+            str(s["setting"][k]) for k in keys]
+        lo, hi = s["success_rate_pct_ci"]
+        lines.append(
+            "| " + " | ".join(cells) + f" | {s['flights']} | {s['success_rate_pct']:.0f} "
+            f"[{lo:.0f}, {hi:.0f}] | {table.format_paired(s)} "
+            f"| {table.format_ci(s, 'flight_time_s', 1)} "
+            f"| {table.format_ci(s, 'avg_speed_m_s', 2)} "
+            f"| {s['collisions']}/{s['stucks']}/{s['timeouts']} "
+            f"| {table.format_ci(s, 'min_clearance_m', 2)} ({_fmt(s['worst_clearance_m'], 2)}) "
+            f"| {table.format_ci(s, 'rms_jerk_m_s3', 1)} | {_fmt(s['planner_ms_median'], 1)} |")
+    lines += ["", f"Pooled over {worlds} world(s). [a, b]: 95 % interval (Wilson for SR, "
+              "Student t for the means; FT, AS, jerk over successes). vs ref: flights of the "
+              "same world and seed where only the first row / only this row arrived, and the "
+              "exact McNemar p-value. ms/step depends on the machine's load."]
+    return "\n".join(lines) + "\n"
+
+
+def grid_figure(path: Path, summary: Sequence[dict[str, Any]], keys: Sequence[str]) -> None:
+    """Success (Wilson bars) and average speed (t bars) against each swept parameter, one
+    line per combination of the other parameters (and base methods)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(keys), figsize=(5.5 * len(keys), 8.0), squeeze=False)
+    many_bases = len({s["setting"]["method"] for s in summary}) > 1
+    for col, key in enumerate(keys):
+        values = list(dict.fromkeys(s["setting"][key] for s in summary))
+        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+        others = [k for k in [*keys, "method"] if k != key]
+        lines = list(dict.fromkeys(tuple(s["setting"][k] for k in others) for s in summary))
+        for i, line in enumerate(lines):
+            rs = [s for s in summary if tuple(s["setting"][k] for k in others) == line]
+            rs.sort(key=lambda s: values.index(s["setting"][key]))
+            x = [s["setting"][key] if numeric else values.index(s["setting"][key]) for s in rs]
+            label = ", ".join(f"{k.removeprefix('planner.')}={v}" for k, v in
+                              zip(others, line, strict=True)
+                              if k != "method" or many_bases)
+            sr = [s["success_rate_pct"] for s in rs]
+            sr_err = [[s["success_rate_pct"] - s["success_rate_pct_ci"][0] for s in rs],
+                      [s["success_rate_pct_ci"][1] - s["success_rate_pct"] for s in rs]]
+            axes[0, col].errorbar(x, sr, yerr=sr_err, fmt="o-", color=f"C{i}", capsize=3,
+                                  label=label or None)
+            avg = [s["avg_speed_m_s"] for s in rs]
+            avg_err = [[_nan0(s["avg_speed_m_s"] - s["avg_speed_m_s_ci"][0]) for s in rs],
+                       [_nan0(s["avg_speed_m_s_ci"][1] - s["avg_speed_m_s"]) for s in rs]]
+            axes[1, col].errorbar(x, avg, yerr=avg_err, fmt="o-", color=f"C{i}", capsize=3,
+                                  label=label or None)
+        for row, ylabel in ((0, "success [%] (95 % Wilson)"),
+                            (1, "average speed over successes [m/s] (95 % t)")):
+            ax = axes[row, col]
+            ax.set_xlabel(key)
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+            if numeric:
+                ax.set_xticks(values)
+            else:
+                ax.set_xticks(range(len(values)), [str(v) for v in values])
+            if len(lines) > 1:
+                ax.legend(loc="best", fontsize=7)
+        axes[0, col].set_ylim(-5, 105)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _nan0(v: float) -> float:
+    return v if math.isfinite(v) else 0.0
 
 
 if __name__ == "__main__":

@@ -55,11 +55,17 @@ class Job:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The `scp-bench table` options."""
-    parser.add_argument("--worlds", nargs="+", default=list(DEFAULT_WORLDS), metavar="FILE",
-                        help="world presets or YAML files (default: %(default)s)")
+    parser.add_argument("--worlds", nargs="*", default=list(DEFAULT_WORLDS), metavar="FILE",
+                        help="world presets or YAML files (default: %(default)s; none with "
+                             "a bare --worlds, e.g. to fly only --random-worlds)")
     parser.add_argument("--random-worlds", type=int, default=0, metavar="N",
                         help="also fly N random forests (sim_bridge random_forest with its "
                              "default density, seeds 1000 * --seed + i)")
+    parser.add_argument("--lattice-worlds", type=int, default=0, metavar="N",
+                        help="also fly N plantation lattices (sim_bridge lattice_forest, seeds "
+                             "1000 * --seed + i)")
+    parser.add_argument("--lattice-gap", type=float, default=None, metavar="M",
+                        help="the lattices' gap between trunks (default: LatticeParams')")
     parser.add_argument("--methods", nargs="+", default=None, metavar="NAME",
                         help="method names from --methods-file (default: all, in file order)")
     parser.add_argument("--methods-file", type=Path, default=DEFAULT_METHODS_FILE,
@@ -92,55 +98,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the table; 0 on success, 2 on bad arguments or input files."""
+    """Run the table; 0 on success, 2 on bad arguments, input files or executor."""
     try:
         methods = select_methods(load_methods(args.methods_file), args.methods)
-        worlds = resolve_worlds(args.worlds, args.random_worlds, args.seed)
-        if args.trials < 1:
-            raise ValueError(f"--trials must be >= 1, got {args.trials}")
-        if args.jobs < 1:
-            raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-        if args.address is not None and args.executor != "ray":
-            raise ValueError("--address needs --executor ray")
+        worlds, params = check_run_arguments(args)
         if args.reference is not None and args.reference not in methods:
             raise ValueError(f"--reference {args.reference!r} is not among the methods")
-    except ValueError as exc:
-        print(f"scp-bench table: {exc}", file=sys.stderr)
-        return 2
-    try:
-        params = EpisodeParams(vehicle=args.vehicle, stuck_window_s=args.stuck_window_s)
-    except ValueError as exc:
-        print(f"scp-bench table: --stuck-window-s: {exc}", file=sys.stderr)
-        return 2
-    jobs = build_jobs(worlds, methods, args.trials, args.seed, params)
-    try:
-        executors.require(args.executor)
-    except executors.ExecutorError as exc:
+        rows, results, kept, wall_s = fly(build_jobs(worlds, methods, args.trials, args.seed,
+                                                     params), args)
+    except (ValueError, executors.ExecutorError) as exc:
         print(f"scp-bench table: {exc}", file=sys.stderr)
         return 2
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path = out / "results.csv"
-    kept = resume_rows(csv_path, jobs) if args.resume else {}
-    todo = [j for j in jobs if job_key(j) not in kept]
-    if args.resume:
-        print(f"scp-bench table: --resume: {len(kept)} of {len(jobs)} flights already in "
-              f"{csv_path}, {len(todo)} to fly", file=sys.stderr)
-    partial = PartialCsv(csv_path, list(kept.values()))
-    wall0 = time.monotonic()
-    try:
-        results = run_jobs(todo, args.jobs, progress=sys.stderr, executor=args.executor,
-                           address=args.address, on_result=lambda r: partial.add(r.row()))
-    except executors.ExecutorError as exc:
-        print(f"scp-bench table: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        partial.close()
-    wall_s = time.monotonic() - wall0
-    flown = {job_key(j): r.row() for j, r in zip(todo, results, strict=True)}
-    rows = [kept.get(job_key(j)) or flown[job_key(j)] for j in jobs]
     summary = summarize(rows, [w.name for w in worlds], list(methods), args.reference)
-    write_csv(csv_path, rows)
     write_summary_csv(out / "summary.csv", summary)
     settings = {
         "command": " ".join(["scp-bench", *sys.argv[1:]]),
@@ -164,6 +134,52 @@ def main(args: argparse.Namespace) -> int:
           f"{f', {len(kept)} resumed' if kept else ''}; outputs in {out}", file=sys.stderr)
     print((out / "table.md").read_text())
     return 0
+
+
+def check_run_arguments(args: argparse.Namespace) -> tuple[list[Any], EpisodeParams]:
+    """The worlds and episode parameters of the options shared by table and sweep;
+    ValueError naming the bad option."""
+    worlds = resolve_worlds(args.worlds, args.random_worlds, args.seed, args.lattice_worlds,
+                            args.lattice_gap)
+    if args.trials < 1:
+        raise ValueError(f"--trials must be >= 1, got {args.trials}")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.address is not None and args.executor != "ray":
+        raise ValueError("--address needs --executor ray")
+    try:
+        params = EpisodeParams(vehicle=args.vehicle, stuck_window_s=args.stuck_window_s)
+    except ValueError as exc:
+        raise ValueError(f"--stuck-window-s: {exc}") from None
+    executors.require(args.executor)
+    return worlds, params
+
+
+def fly(jobs: Sequence[Job], args: argparse.Namespace
+        ) -> tuple[list[dict[str, Any]], list[EpisodeResult], dict[Any, Any], float]:
+    """Fly the jobs on ``args.executor``, writing ``args.out/results.csv`` as they finish and
+    keeping the flights already there with ``args.resume``. Returns every flight's row in job
+    order, the results of the flights flown now, the kept rows by key and the wall time."""
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "results.csv"
+    kept = resume_rows(csv_path, jobs) if args.resume else {}
+    todo = [j for j in jobs if job_key(j) not in kept]
+    if args.resume:
+        print(f"scp-bench: --resume: {len(kept)} of {len(jobs)} flights already in "
+              f"{csv_path}, {len(todo)} to fly", file=sys.stderr)
+    partial = PartialCsv(csv_path, list(kept.values()))
+    wall0 = time.monotonic()
+    try:
+        results = run_jobs(todo, args.jobs, progress=sys.stderr, executor=args.executor,
+                           address=args.address, on_result=lambda r: partial.add(r.row()))
+    finally:
+        partial.close()
+    wall_s = time.monotonic() - wall0
+    flown = {job_key(j): r.row() for j, r in zip(todo, results, strict=True)}
+    rows = [kept.get(job_key(j)) or flown[job_key(j)] for j in jobs]
+    write_csv(csv_path, rows)
+    return rows, results, kept, wall_s
 
 
 def load_methods(path: Path) -> dict[str, Method]:
@@ -205,9 +221,11 @@ def select_methods(methods: dict[str, Method], names: Sequence[str] | None) -> d
     return {n: methods[n] for n in names}
 
 
-def resolve_worlds(names: Iterable[str], random_worlds: int, seed: int) -> list[Any]:
-    """Presets / files, then ``random_worlds`` seeded random forests."""
-    from sim_bridge.physics.forest import random_forest
+def resolve_worlds(names: Iterable[str], random_worlds: int, seed: int, lattice_worlds: int = 0,
+                   lattice_gap_m: float | None = None) -> list[Any]:
+    """Presets / files, then ``random_worlds`` seeded random forests, then ``lattice_worlds``
+    seeded plantations (gaps of ``lattice_gap_m``, default LatticeParams')."""
+    from sim_bridge.physics.forest import lattice_forest, random_forest
     from sim_bridge.physics.world import WorldError, load_world
 
     worlds = []
@@ -220,6 +238,13 @@ def resolve_worlds(names: Iterable[str], random_worlds: int, seed: int) -> list[
         raise ValueError(f"--random-worlds must be >= 0, got {random_worlds}")
     for i in range(random_worlds):
         worlds.append(random_forest(seed=1000 * seed + i))
+    if lattice_worlds < 0:
+        raise ValueError(f"--lattice-worlds must be >= 0, got {lattice_worlds}")
+    gap = {} if lattice_gap_m is None else {"gap_m": lattice_gap_m}
+    for i in range(lattice_worlds):
+        worlds.append(lattice_forest(seed=1000 * seed + i, **gap))
+    if not worlds:
+        raise ValueError("no worlds: give --worlds, --random-worlds or --lattice-worlds")
     seen = set()
     for w in worlds:
         if w.name in seen:
@@ -341,21 +366,24 @@ def _fmt(value: float, digits: int) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def _fmt_ci(s: dict[str, Any], key: str, digits: int) -> str:
+def format_ci(s: dict[str, Any], key: str, digits: int) -> str:
+    """``mean [low, high]`` of summary key ``key`` (the mean alone without an interval)."""
     lo, hi = s[f"{key}_ci"]
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return _fmt(s[key], digits)
     return f"{_fmt(s[key], digits)} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
-def _fmt_paired(s: dict[str, Any]) -> str:
+def format_paired(s: dict[str, Any]) -> str:
+    """``ref only / this only, p = ...`` of a summary (``ref`` on the reference's own row)."""
     test = s.get("vs_reference")
     if test is None:
         return "ref"
-    return f"{test['only_reference']}/{test['only_method']}, p = {_fmt_p(test['p_value'])}"
+    return f"{test['only_reference']}/{test['only_method']}, p = {format_p(test['p_value'])}"
 
 
-def _fmt_p(p: float) -> str:
+def format_p(p: float) -> str:
+    """A p-value in two significant digits, ``<0.001`` below that."""
     if not math.isfinite(p):
         return "-"
     return f"{p:.2g}" if p >= 0.001 else "<0.001"
@@ -384,11 +412,11 @@ def format_table(summary: Sequence[dict[str, Any]], methods: dict[str, Method],
             sr_lo, sr_hi = s["success_rate_pct_ci"]
             lines.append(
                 f"| {methods[s['method']].label} | {s['success_rate_pct']:.0f} "
-                f"[{sr_lo:.0f}, {sr_hi:.0f}] | {_fmt_paired(s)} "
-                f"| {_fmt_ci(s, 'flight_time_s', 1)} | {_fmt_ci(s, 'avg_speed_m_s', 3)} "
+                f"[{sr_lo:.0f}, {sr_hi:.0f}] | {format_paired(s)} "
+                f"| {format_ci(s, 'flight_time_s', 1)} | {format_ci(s, 'avg_speed_m_s', 3)} "
                 f"| {s['collisions']}/{s['stucks']}/{s['timeouts']} "
-                f"| {_fmt_ci(s, 'min_clearance_m', 2)} ({_fmt(s['worst_clearance_m'], 2)}) "
-                f"| {_fmt_ci(s, 'rms_jerk_m_s3', 2)} | {_fmt(ms, 1)} | {_fmt(hz, 0)} "
+                f"| {format_ci(s, 'min_clearance_m', 2)} ({_fmt(s['worst_clearance_m'], 2)}) "
+                f"| {format_ci(s, 'rms_jerk_m_s3', 2)} | {_fmt(ms, 1)} | {_fmt(hz, 0)} "
                 f"| {s['deadline_miss_pct']:.1f} |")
         lines.append("")
     ref_label = methods[reference].label if reference in methods else "the first row"

@@ -4,6 +4,7 @@
     scp-bench peer [--json FILE] [--repeats N] [--samples K] [--horizon T]
                                                   our MPPI against pytorch-mppi (the peer extra)
     scp-bench table ...                           experiment table (companion.bench.table)
+    scp-bench sweep --set KEY=V1,V2 ...           a grid of settings (companion.bench.sweep)
 
 Numerical thread pools are limited to one thread here, before numpy is first imported, so the
 speed numbers are single-thread numbers (threadpoolctl is not a dependency); ``peer`` also
@@ -48,6 +49,11 @@ def build_parser() -> argparse.ArgumentParser:
     if table is not None:
         table.add_arguments(table_parser)
         table_parser.set_defaults(run=table.main)
+        from companion.bench import sweep
+
+        sweep_parser = sub.add_parser("sweep", help="a grid of settings (companion.bench.sweep)")
+        sweep.add_arguments(sweep_parser)
+        sweep_parser.set_defaults(run=sweep.run)
     else:
         table_parser.set_defaults(run=None)
     return parser
