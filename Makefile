@@ -1,4 +1,6 @@
 # Bootstraps a .venv on first use; later runs reuse it (re-installed when pyproject.toml changes).
+# cluster (Ray) is in it so make test-slow runs the Ray executor's same-seed test; it adds
+# 265 MB and 18 s to a clean install (a fresh venv, pip --no-cache-dir, ray 2.61.0).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -9,7 +11,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@$(PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
-	@$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,peer]'
+	@$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,plots,peer,cluster]'
 	@touch $@
 
 demo: $(STAMP)
