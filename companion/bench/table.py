@@ -379,7 +379,9 @@ def format_paired(s: dict[str, Any]) -> str:
     test = s.get("vs_reference")
     if test is None:
         return "ref"
-    return f"{test['only_reference']}/{test['only_method']}, p = {format_p(test['p_value'])}"
+    p = format_p(test["p_value"])
+    p = "p < 0.001" if p == "<0.001" else f"p = {p}"
+    return f"{test['only_reference']}/{test['only_method']}, {p}"
 
 
 def format_p(p: float) -> str:
