@@ -21,6 +21,8 @@ horizontal straight-line distance.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from companion.errors import PlannerError
@@ -101,11 +103,9 @@ class GeodesicGoal:
             seeds = cells[:, 0] * n + cells[:, 1]
             free[seeds] = True  # the goal's own cell is always open
         else:
-            border = np.zeros((n, n), dtype=bool)
-            border[[0, -1], :] = True
-            border[:, [0, -1]] = True
-            seeds = np.flatnonzero(border.ravel() & free)
-            cells = np.stack(np.divmod(seeds, n), axis=1)
+            nodes, border_cells = _border(n)
+            open_ = free[nodes]
+            seeds, cells = nodes[open_], border_cells[open_]
         seed_cells = np.hypot(*(cells - goal_grid).T)  # (S,) straight line to the goal
         cells_to_go = fill_unreached(grid_dijkstra(free, n, seeds, seed_cells, factor)
                                      .reshape(n, n))  # (n, n)
@@ -188,3 +188,14 @@ class GeodesicGoal:
         grad[..., 1] = scale * g_e
         grad[..., 2] = 2.0 * self.weight_down * (states[..., 2] - self.goal_ned_m[2])
         return grad
+
+
+@lru_cache(maxsize=4)
+def _border(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The border nodes of an n x n grid in flat index order: flat indices (B,) and (i, j)
+    (B, 2), built once per grid size (rebuilding them each plan cost ~0.07 ms)."""
+    border = np.zeros((n, n), dtype=bool)
+    border[[0, -1], :] = True
+    border[:, [0, -1]] = True
+    nodes = np.flatnonzero(border.ravel())
+    return nodes, np.stack(np.divmod(nodes, n), axis=1)
