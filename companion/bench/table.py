@@ -3,7 +3,9 @@
 Every (world, method, trial) is one :func:`companion.bench.episode.run_episode`; trials get
 seeds derived from ``--seed`` (the same for every method), so the same seed gives the same
 table except for the wall-time columns (ms/step, Hz, deadline misses). Episodes are spread
-over ``--jobs`` spawned processes, each with single-threaded numpy.
+over ``--jobs`` spawned processes, each with single-threaded numpy, or with ``--executor ray``
+over a Ray cluster, one task per flight (:mod:`companion.bench.executors`); either way
+``results.csv`` grows as flights finish and ``--resume`` flies only what it lacks.
 
 Outputs in ``--out``: ``results.csv`` (one row per flight), ``results.json`` (rows, per-row
 summaries and the run's settings), ``summary.csv`` (the summaries), ``table.md`` (per world
