@@ -176,7 +176,9 @@ class LatticeParams:
     radius_m: float = 0.75
     jitter_m: float = 0.1
     rows_north_m: tuple[float, float] = (3.5, 14.5)  # first and last row at most
-    half_width_m: float = 12.0
+    # rows end 30 m to either side: beyond the 12 m LiDAR and the planner's 15 m grid, so no
+    # detour round a row end is in sight (at 12 m every flight through 1.2 m gaps went round)
+    half_width_m: float = 30.0
     start: tuple[float, float, float] = (0.0, 0.0, 1.5)
     goal: tuple[float, float, float] = (18.0, 0.0, 1.5)
 
