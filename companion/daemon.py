@@ -70,6 +70,7 @@ EXIT_CODES: dict[str, int] = {
     "usage": 2,
     "timeout": 3,
     "pilot_takeover": 4,
+    "position_lost": 4,  # the autopilot's failsafe has the vehicle, as after a takeover
     "link_lost": 5,
     "geofence": 6,
     "not_armable": 7,
@@ -600,6 +601,7 @@ class Daemon:
             nearest_hit_ne_m=nearest,
             hits_ne_m=hits,
             drift_ned_m_s=None if self._observer is None else self._observer.drift.copy(),
+            position_fault=self.state.position_fault(),
         )
 
     def _ensure_autopilot(self) -> None:

@@ -48,6 +48,8 @@ class VehicleStateTracker:
         self.landed_state: str = "undefined"
         self.armable: bool | None = None
         self.ekf_pos_ok: bool | None = None
+        self.gps_ok: bool | None = None
+        self.gps_was_ok = False  # the GPS has been healthy once: its loss now counts
         self.link_connected = False
         self.link_changed_s: float | None = None
         self.status_time_s: float | None = None
@@ -64,8 +66,10 @@ class VehicleStateTracker:
         elif isinstance(event, Health):
             if event.armable is not None:
                 self.armable = event.armable
+            self.gps_ok = event.gps_ok
+            self.gps_was_ok = self.gps_was_ok or event.gps_ok is True
         elif isinstance(event, EkfStatus):
-            self.ekf_pos_ok = event.pos_horiz_abs
+            self.ekf_pos_ok = event.position_ok
         elif isinstance(event, LinkStatus):
             self.link_connected = event.connected
             self.link_changed_s = event.time_s
@@ -89,6 +93,19 @@ class VehicleStateTracker:
     def odometry_age_s(self, now_s: float) -> float:
         """Seconds since the newest odometry sample (inf before the first)."""
         return math.inf if self.odometry is None else max(0.0, now_s - self.odometry.time_s)
+
+    def position_fault(self) -> str | None:
+        """Why the autopilot's own position is not to be flown on, or None (fine, or never
+        reported). ArduPilot: EKF_STATUS_REPORT without an absolute horizontal position (or in
+        constant-position mode) after it had one; both firmwares: SYS_STATUS's GPS no longer
+        healthy, or no longer present, after it was healthy. The odometry keeps coming on a
+        GPS loss (dead reckoning; PX4's ODOMETRY stream has no validity check,
+        src/modules/mavlink/streams/ODOMETRY.hpp), so its age alone does not show it."""
+        if self.ekf_pos_ok is False and self.gps_was_ok:
+            return "ekf_no_position"
+        if self.gps_was_ok and self.gps_ok is not True:
+            return "gps_lost"
+        return None
 
     def heartbeat_age_s(self, now_s: float) -> float:
         return math.inf if self.status_time_s is None else max(0.0, now_s - self.status_time_s)

@@ -143,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--link-drop", type=_window, metavar="AT:DUR")
     f.add_argument("--pos-jump", type=_window, metavar="AT:METRES",
                    help="estimator reset: reported north position steps by METRES at AT")
+    f.add_argument("--gps-loss", type=_window, metavar="AT:DUR",
+                   help="GPS lost: SYS_STATUS / EKF_STATUS_REPORT say so as the firmware does")
     _add_common(p)
     return p
 
@@ -175,7 +177,8 @@ def _fault_params(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         if getattr(args, flag) is not None:
             over[key] = getattr(args, flag)
     for flag, prefix in (("odom_freeze", "odom_freeze"), ("nan_burst", "nan"),
-                         ("link_drop", "link_drop"), ("pos_jump", "pos_jump")):
+                         ("link_drop", "link_drop"), ("pos_jump", "pos_jump"),
+                         ("gps_loss", "gps_loss")):
         win = getattr(args, flag)
         if win is not None:
             size = "pos_jump_m" if flag == "pos_jump" else f"{prefix}_s"

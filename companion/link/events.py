@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 
 POS_LIMIT_M = 1.0e5        # local NED positions beyond 100 km are garbage, not a flight
 VEL_LIMIT_M_S = 200.0      # faster than any multicopter: garbage
+EKF_CONST_POS_MODE = 128   # MAVLink EKF_STATUS_FLAGS: no aiding, the position is held constant
 
 AutopilotKind = Literal["px4", "ardupilot", "other"]
 LandedState = Literal["undefined", "on_ground", "in_air", "takeoff", "landing"]
@@ -112,12 +113,16 @@ class LandedStateChanged:
 @dataclass(frozen=True)
 class Health:
     """SYS_STATUS digest. armable: the pre-arm check bit (None when the autopilot does not
-    report it); battery_remaining_pct: None when unknown."""
+    report it); battery_remaining_pct: None when unknown; gps_ok: the GPS health bit while the
+    GPS is marked present, None while it is not (ArduPilot clears present as well once its
+    GPS driver has timed out, libraries/GCS_MAVLink/GCS_Common.cpp
+    update_sensor_status_flags)."""
 
     time_s: float
     armable: bool | None
     battery_voltage_v: float | None
     battery_remaining_pct: int | None
+    gps_ok: bool | None = None
 
     def __post_init__(self) -> None:
         _check_time(self.time_s)
@@ -125,7 +130,12 @@ class Health:
 
 @dataclass(frozen=True)
 class EkfStatus:
-    """ArduPilot EKF_STATUS_REPORT digest: has the EKF an absolute horizontal position."""
+    """ArduPilot EKF_STATUS_REPORT digest: has the EKF an absolute horizontal position.
+
+    EKF3 (libraries/AP_NavEKF3, updateFilterStatus: horiz_pos_abs = doingNormalGpsNav) clears
+    horiz_pos_abs once no position has been fused for its timeout (the GPS lost) and sets
+    const_pos_mode when it has no aiding at all; either way the position is dead reckoned.
+    """
 
     time_s: float
     pos_horiz_abs: bool
@@ -133,6 +143,11 @@ class EkfStatus:
 
     def __post_init__(self) -> None:
         _check_time(self.time_s)
+
+    @property
+    def position_ok(self) -> bool:
+        """An absolute horizontal position, and not the no-aiding constant-position mode."""
+        return self.pos_horiz_abs and not self.flags & EKF_CONST_POS_MODE
 
 
 @dataclass(frozen=True)

@@ -604,11 +604,14 @@ class MavlinkLink:
             armable: bool | None = healthy
         else:
             armable = None
+        gps = mavlink.MAV_SYS_STATUS_SENSOR_GPS
         return ev.Health(
             time_s=now,
             armable=armable,
             battery_voltage_v=None if msg.voltage_battery == 0xFFFF else msg.voltage_battery / 1e3,
             battery_remaining_pct=None if msg.battery_remaining < 0 else msg.battery_remaining,
+            gps_ok=(bool(msg.onboard_control_sensors_health & gps)
+                    if msg.onboard_control_sensors_present & gps else None),
         )
 
     def _on_ekf_status_report(self, msg: object, now: float) -> ev.EkfStatus:

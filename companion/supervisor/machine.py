@@ -14,9 +14,11 @@ is testable with hand-made observations.
                  take off, whatever auto_arm_takeoff says)
     FLYING <-> GUARD (raw clearance, or the clearance left while braking from the actual
     velocity, below the guard), FLYING -> BRAKING -> HOLDING (stale data or planner fault,
-    resume when healthy; GUARD too on stale data), any engaged state -> PILOT (mode taken
-    away), LINK_LOST or DISARMED (the vehicle disarmed or landed under us: crash, kill
-    switch); FLYING -> GEOFENCE.
+    resume when healthy; GUARD too on stale data; the autopilot's position invalid, e.g. GPS
+    lost: BRAKING only, no hold asked), any engaged state -> PILOT (mode taken away:
+    position_lost when the position was invalid, the autopilot's failsafe), LINK_LOST or
+    DISARMED (the vehicle disarmed or landed under us: crash, kill switch); FLYING ->
+    GEOFENCE.
     WAIT_DATA also waits until every waypoint is placed (lat/lon ones need HOME_POSITION)
     and fails (mission_rejected) if one cannot be flown. Terminal states carry an exit
     reason. Once engaged, the supervisor never arms again.
@@ -214,6 +216,9 @@ class Observation:
     # (3,) how the position moves besides the velocity (the estimate's drift, measured by the
     # daemon's loop observer; PX4 SIH ~0.25 m/s): the limits act on velocity + drift
     drift_ned_m_s: np.ndarray | None = None
+    # why the autopilot's own position estimate is not to be flown on ("gps_lost",
+    # "ekf_no_position"; companion.state.VehicleStateTracker.position_fault), None if fine
+    position_fault: str | None = None
 
 
 @dataclass(frozen=True)
@@ -320,6 +325,8 @@ class Supervisor:
             return "stale_odometry"
         if obs.scan_age_s > self.params.scan_timeout_s:
             return "stale_scan"
+        if obs.position_fault is not None:
+            return "position_invalid"  # dead reckoning: the odometry is fresh but drifts
         return None
 
     def _brake(self, obs: Observation, reason: str) -> Setpoint:
@@ -421,7 +428,12 @@ class Supervisor:
 
         if s in ENGAGED and self._pilot_took_over(obs):
             self._requests.append(Request.CANCEL_MODE)
-            if p.reengage_after_pilot:
+            if obs.position_fault is not None:
+                # the autopilot's own failsafe (ArduCopter's EKF failsafe: LAND; PX4's: Land /
+                # Descend) took the mode from us: not a pilot, and never re-engaged
+                self._fail(obs, State.PILOT, "position_lost", mode=obs.mode.value,
+                           why=obs.position_fault)
+            elif p.reengage_after_pilot:
                 self._go(obs, State.WAIT_DATA, "pilot_takeover", mode=obs.mode.value,
                          reengage="when_offboard")
                 self._pilot_waiting = True
@@ -634,6 +646,11 @@ class Supervisor:
             self._go(obs, State.FLYING, "healthy_again")
             return self._s_flying(obs)
         assert self._unhealthy_since_s is not None
+        if stale == "position_invalid":
+            # no hold request: Hold / LOITER / BRAKE hold the position that is gone (real
+            # firmware refuses them or lands); zero velocity is what still works, until the
+            # position is back or the autopilot's own failsafe takes the mode (position_lost)
+            return Setpoint.ZERO
         if obs.now_s - self._unhealthy_since_s >= self.params.hold_after_stale_s:
             self._go(obs, State.HOLDING, stale,
                      unhealthy_s=f"{obs.now_s - self._unhealthy_since_s:.1f}")

@@ -253,6 +253,9 @@ class Bridge:
             nxt = due + interval_s
             self._next_due[msg_id] = nxt if nxt > now_s else now_s + interval_s
             msg = telemetry.build(ap, msg_id, now_s)
+            if msg is not None:
+                msg = self.faults.gps(
+                    msg, now_s, ap.autopilot_type == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)
             if msg is None:
                 continue
             self._send(self.faults.odometry(msg, now_s), self.links, now_s, now_wall)

@@ -17,6 +17,16 @@ Windows are ``[at_s, at_s + duration_s)``; a duration of 0 disables the fault.
   ``reset_counter`` is 1 instead of 0 (PX4 sends it there, from vehicle_odometry's
   reset_counter; ArduPilot's LOCAL_POSITION_NED has no such field and announces nothing). The
   vehicle itself does not move.
+- ``gps_loss_at_s`` / ``gps_loss_s``: the GPS stops; the estimate dead-reckons on, and the
+  odometry keeps coming (PX4's ODOMETRY stream sends whatever vehicle_odometry holds). What
+  each firmware reports, from the start of the window: SYS_STATUS's GPS health bit cleared
+  (PX4: present stays set; ArduPilot: present and enabled cleared as well, its GPS status
+  having fallen to NO_GPS, GCS_Common.cpp update_sensor_status_flags); ArduPilot's
+  EKF_STATUS_REPORT without POS_HORIZ_ABS / PRED_POS_HORIZ_ABS (EKF3 updateFilterStatus:
+  horiz_pos_abs = doingNormalGpsNav); PX4 stops LOCAL_POSITION_NED once the position is no
+  longer valid, EKF2_NOAID_TOUT (5 s) in (streams/LOCAL_POSITION_NED.hpp sends only with
+  xy_valid and v_xy_valid). The firmwares report the loss after their own timeouts (GPS driver
+  4 s, EKF position timeout); here it is at once. Neither personality's failsafe acts on it.
 """
 
 from __future__ import annotations
@@ -32,6 +42,9 @@ import yaml
 ODOMETRY_MESSAGES = frozenset({"LOCAL_POSITION_NED", "ODOMETRY", "ATTITUDE",
                                "GLOBAL_POSITION_INT"})
 _NAN_FIELDS = frozenset({"x", "y", "z", "vx", "vy", "vz"})
+_SENSOR_GPS = 32  # MAV_SYS_STATUS_SENSOR_GPS
+_EKF_ABS = 16 | 512  # EKF_POS_HORIZ_ABS | EKF_PRED_POS_HORIZ_ABS
+PX4_NOAID_TIMEOUT_S = 5.0  # EKF2_NOAID_TOUT default: the position invalid this long after
 
 
 class FaultConfigError(ValueError):
@@ -53,6 +66,8 @@ class FaultParams:
     link_drop_s: float = 0.0
     pos_jump_at_s: float = 0.0
     pos_jump_m: float = 0.0
+    gps_loss_at_s: float = 0.0
+    gps_loss_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -130,6 +145,25 @@ class Faults:
     def drop_scan(self) -> bool:
         p = self.params.lidar_dropout_prob
         return p > 0.0 and self.rng.random() < p
+
+    def gps(self, msg: Any, now_s: float, ardupilot: bool) -> Any | None:
+        """The message as the firmware sends it while its GPS is lost (see the module
+        docstring), None when it sends none; msg itself outside the window."""
+        p = self.params
+        if not _in_window(now_s, p.gps_loss_at_s, p.gps_loss_s):
+            return msg
+        kind = msg.get_type()
+        if kind == "SYS_STATUS":
+            msg.onboard_control_sensors_health &= ~_SENSOR_GPS
+            if ardupilot:
+                msg.onboard_control_sensors_present &= ~_SENSOR_GPS
+                msg.onboard_control_sensors_enabled &= ~_SENSOR_GPS
+        elif kind == "EKF_STATUS_REPORT" and ardupilot:
+            msg.flags &= ~_EKF_ABS
+        elif kind == "LOCAL_POSITION_NED" and not ardupilot and (
+                now_s >= p.gps_loss_at_s + PX4_NOAID_TIMEOUT_S):
+            return None
+        return msg
 
     def odometry(self, msg: Any, now_s: float) -> Any:
         """The odometry message actually sent: frozen copy, NaN-filled, or msg itself."""
