@@ -17,6 +17,11 @@ drops them on a telemetry port (its SERIAL0, where SITL's proxies usually sit, i
 which ArduPilot trusts unsigned). The alternative, a companion that accepts the proxy's
 component unsigned, would let anyone who can reach the companion inject obstacles.
 
+On UDP the autopilot side talks to the firmware only (:class:`FirmwareLink`, the same rule
+as the companion link's): pymavlink's ``udpin`` would send everything to every address it
+ever heard a datagram from, so one stranger's datagram made it a receiver of the companion's
+commands and a second source of "autopilot" messages.
+
 The world is laid out in the autopilot's local NED frame (its EKF origin), so place the
 world's start where the vehicle's local position is at take-off. The proxy runs in real time
 (time_s = wall seconds since start); it needs LOCAL_POSITION_NED and ATTITUDE to flow, which
@@ -29,13 +34,16 @@ import argparse
 import contextlib
 import logging
 import math
+import socket
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim_bridge.mavlink.bridge import Link, open_link
@@ -49,6 +57,96 @@ from sim_bridge.signals import install_stop
 log = logging.getLogger(__name__)
 
 MAV_COMP_ID_PERIPHERAL = 158
+FIRMWARE_SILENT_S = 3.0  # udpin: a firmware silent this long may be found at a new address
+STRANGER_LOG_INTERVAL_S = 5.0
+UDP_MAX_DATAGRAM = 65535
+
+
+class FirmwareLink(Link):
+    """The proxy's autopilot side; on UDP it hears and answers the firmware only.
+
+    udpin: the first datagram that holds an autopilot's HEARTBEAT (autopilot type not
+    MAV_AUTOPILOT_INVALID) pins the firmware's address; until then nothing is parsed from or
+    sent to anyone else. Datagrams from another address are dropped before parsing, counted
+    in ``rejected_address`` and logged at most every 5 s, and everything is sent to the
+    firmware's address only. After FIRMWARE_SILENT_S without a word from it (a SITL
+    restarted on a new port) the next autopilot HEARTBEAT may pin a new address.
+    udpout: only the address it sends to is heard. TCP and serial have one peer anyway.
+    """
+
+    def __init__(self, name: str, conn: Any, clock: Callable[[], float] = time.monotonic
+                 ) -> None:
+        super().__init__(name, conn)
+        self._clock = clock
+        self.udp = isinstance(conn, mavutil.mavudp)
+        self.firmware_addr: tuple[str, int] | None = None
+        if self.udp and not conn.udp_server:
+            host, port = conn.destination_addr
+            self.firmware_addr = (socket.gethostbyname(host), int(port))
+        self.rejected_address = 0
+        self._heard_s = -math.inf
+        self._next_log_s = -math.inf
+
+    def recv(self) -> list[Any]:
+        if not self.udp:
+            return super().recv()
+        out: list[Any] = []
+        for _ in range(1000):
+            try:
+                data, addr = self.conn.port.recvfrom(UDP_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                break
+            now = self._clock()
+            pinned = self.firmware_addr is not None and (
+                not self.conn.udp_server or now - self._heard_s < FIRMWARE_SILENT_S)
+            if pinned and addr != self.firmware_addr:
+                self._reject(addr, now)
+                continue
+            msgs = self._parse(data)
+            if addr != self.firmware_addr:
+                if not any(m.get_type() == "HEARTBEAT"
+                           and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID for m in msgs):
+                    self._reject(addr, now)
+                    continue
+                log.warning("link=%s firmware at %s:%d; talking to it only", self.name, *addr)
+                self.firmware_addr = addr
+            self._heard_s = now
+            out.extend(msgs)
+        return out
+
+    def _parse(self, data: bytes) -> list[Any]:
+        """Every message of one datagram (a MAVLink packet never spans datagrams: bytes left
+        from a truncated one are dropped, counted as bad data)."""
+        mav = self.conn.mav
+        if mav.buf_len() > 0:
+            self.bad_data += 1
+            mav.buf, mav.buf_index = bytearray(), 0
+            mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        try:
+            return mav.parse_buffer(data) or []
+        except mavlink.MAVError as exc:
+            self.bad_data += 1
+            log.debug("link=%s unreadable datagram (%s)", self.name, exc)
+            return []
+
+    def _reject(self, addr: tuple[str, int], now: float) -> None:
+        self.rejected_address += 1
+        if now >= self._next_log_s:
+            self._next_log_s = now + STRANGER_LOG_INTERVAL_S
+            at = "unknown" if self.firmware_addr is None else "{}:{}".format(*self.firmware_addr)
+            log.warning("link=%s dropping datagrams from %s:%d (the firmware is at %s) "
+                        "rejected_total=%d", self.name, *addr, at, self.rejected_address)
+
+    def write(self, buf: bytes) -> None:
+        if not self.udp:
+            super().write(buf)
+            return
+        if self.firmware_addr is None:
+            return  # nobody to talk to before the firmware has spoken
+        try:
+            self.conn.port.sendto(buf, self.firmware_addr)
+        except OSError as exc:
+            log.debug("link=%s write failed: %s", self.name, exc)
 
 
 @dataclass(frozen=True)
@@ -171,9 +269,10 @@ class Proxy:
                 break
             self.step_once(now_s)
             time.sleep(self.params.idle_sleep_s)
-        log.info("proxy stopped forwarded=%s scans=%d bad=%d signing_rejected=%s",
-                 self.forwarded, self.scans_sent, self.dropped_bad,
-                 "off" if self.signing is None else dict(self.signing.rejected))
+        log.info("proxy stopped forwarded=%s scans=%d bad=%d signing_rejected=%s "
+                 "rejected_address=%s", self.forwarded, self.scans_sent, self.dropped_bad,
+                 "off" if self.signing is None else dict(self.signing.rejected),
+                 getattr(self.autopilot, "rejected_address", 0))
 
 
 def run_proxy(args: argparse.Namespace) -> int:
@@ -183,7 +282,7 @@ def run_proxy(args: argparse.Namespace) -> int:
         signing = None
         if getattr(args, "signing_key", None):
             signing = AutopilotSigning(load_key(args.signing_key))
-        ap = Link("autopilot", open_link(args.autopilot_url))
+        ap = FirmwareLink("autopilot", open_link(args.autopilot_url))
         comp = Link("companion", open_link(args.companion_url))
     except (WorldError, SigningKeyError, ValueError) as exc:
         print(f"scp-sim proxy: {exc}", file=sys.stderr)

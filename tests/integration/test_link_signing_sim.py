@@ -142,14 +142,17 @@ def test_proxy_signs_its_scans_and_drops_unsigned_commands(tmp_path):
             poll_until(link, lambda evs: any(isinstance(e, ObstacleScan) for e in evs),
                        10.0, "the proxy's signed scans", (proxy, ap))
             assert link.connected and link.counters["rejected_signing_unsigned"] == 0
-            # a stranger on the autopilot's side of the proxy: forwarded byte for byte, so it
-            # arrives from the proxy's address like the firmware's frames; only the
-            # signature tells them apart
+            # a stranger on the autopilot's side of the proxy: the proxy talks to the
+            # firmware's address only and drops its datagrams before parsing (were they
+            # forwarded, they would arrive from the proxy's address like the firmware's
+            # frames, and only the signature would tell them apart)
             for _ in range(3):
                 stranger.port.sendto(forged(WRONG, link.signing.timestamp + 5, "scan"),
                                      ("127.0.0.1", p_ap))
-            poll_until(link, lambda _: link.counters["rejected_signing_bad_signature"] >= 3,
-                       3.0, "the stranger's scans dropped")
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline:
+                link.poll(0.05)
+            assert link.counters["rejected_signing_bad_signature"] == 0
             # our commands go through the proxy's check and reach the autopilot
             assert link.send_command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (148,))
             poll_until(link, lambda evs: any(isinstance(e, ev.CommandAck) and e.command == 512
@@ -172,6 +175,7 @@ def test_proxy_signs_its_scans_and_drops_unsigned_commands(tmp_path):
         proxy.stop()
         text = proxy.log_text()
     assert "signing: dropped a unsigned COMMAND_LONG on link=companion" in text
+    assert "link=autopilot dropping datagrams from 127.0.0.1" in text
     assert "Traceback" not in text + ap.log_text()
 
 
