@@ -18,6 +18,7 @@ import numpy as np
 from companion.angles import wrap_angle_rad
 from companion.link.events import (
     EkfStatus,
+    GpsFix,
     Health,
     LandedStateChanged,
     LinkStatus,
@@ -50,6 +51,8 @@ class VehicleStateTracker:
         self.ekf_pos_ok: bool | None = None
         self.gps_ok: bool | None = None
         self.gps_was_ok = False  # the GPS has been healthy once: its loss now counts
+        self.gps_fix: GpsFix | None = None
+        self.gps_had_fix = False  # a 3D fix once: losing it now counts
         self.link_connected = False
         self.link_changed_s: float | None = None
         self.status_time_s: float | None = None
@@ -68,6 +71,9 @@ class VehicleStateTracker:
                 self.armable = event.armable
             self.gps_ok = event.gps_ok
             self.gps_was_ok = self.gps_was_ok or event.gps_ok is True
+        elif isinstance(event, GpsFix):
+            self.gps_fix = event
+            self.gps_had_fix = self.gps_had_fix or event.has_3d_fix
         elif isinstance(event, EkfStatus):
             self.ekf_pos_ok = event.position_ok
         elif isinstance(event, LinkStatus):
@@ -96,12 +102,15 @@ class VehicleStateTracker:
 
     def position_fault(self) -> str | None:
         """Why the autopilot's own position is not to be flown on, or None (fine, or never
-        reported). ArduPilot: EKF_STATUS_REPORT without an absolute horizontal position (or in
-        constant-position mode) after it had one; both firmwares: SYS_STATUS's GPS no longer
-        healthy, or no longer present, after it was healthy. The odometry keeps coming on a
-        GPS loss (dead reckoning; PX4's ODOMETRY stream has no validity check,
+        reported): GPS_RAW_INT below a 3D fix after it had one (the first sign); ArduPilot's
+        EKF_STATUS_REPORT without an absolute horizontal position (or in constant-position
+        mode) after the GPS was good; SYS_STATUS's GPS no longer healthy, or no longer
+        present, after it was healthy. The odometry keeps coming on a GPS loss (dead
+        reckoning; PX4's ODOMETRY stream has no validity check,
         src/modules/mavlink/streams/ODOMETRY.hpp), so its age alone does not show it."""
-        if self.ekf_pos_ok is False and self.gps_was_ok:
+        if self.gps_had_fix and self.gps_fix is not None and not self.gps_fix.has_3d_fix:
+            return "gps_no_fix"
+        if self.ekf_pos_ok is False and (self.gps_was_ok or self.gps_had_fix):
             return "ekf_no_position"
         if self.gps_was_ok and self.gps_ok is not True:
             return "gps_lost"

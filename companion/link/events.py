@@ -151,6 +151,24 @@ class EkfStatus:
 
 
 @dataclass(frozen=True)
+class GpsFix:
+    """GPS_RAW_INT digest: the fix type (GPS_FIX_TYPE: 0-1 none, 2 2D, 3 3D and better).
+    The first sign of a GPS loss: ArduCopter SITL with SIM_GPS1_ENABLE 0 reported fix 1
+    0.5 s after, while SYS_STATUS kept its GPS bits healthy and the EKF its absolute
+    position for 7.2 s (measured, docs/faults.md row 10)."""
+
+    time_s: float
+    fix_type: int
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+
+    @property
+    def has_3d_fix(self) -> bool:
+        return self.fix_type >= 3
+
+
+@dataclass(frozen=True)
 class HomePosition:
     """HOME_POSITION: home altitude above mean sea level, home in local NED, and its
     latitude / longitude in degrees (None when not given)."""
@@ -263,6 +281,7 @@ Event = Union[
     LandedStateChanged,
     Health,
     EkfStatus,
+    GpsFix,
     HomePosition,
     CommandAck,
     StatusText,

@@ -621,6 +621,9 @@ class MavlinkLink:
             flags=msg.flags,
         )
 
+    def _on_gps_raw_int(self, msg: object, now: float) -> ev.GpsFix:
+        return ev.GpsFix(time_s=now, fix_type=int(msg.fix_type))
+
     def _on_home_position(self, msg: object, now: float) -> ev.HomePosition:
         self._home_seen = True
         return ev.HomePosition(
@@ -754,6 +757,7 @@ class MavlinkLink:
             mavlink.MAVLINK_MSG_ID_ATTITUDE: p.attitude_hz,
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: p.extended_sys_state_hz,
             mavlink.MAVLINK_MSG_ID_SYS_STATUS: p.sys_status_hz,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: p.gps_raw_hz,
         }
         if self.autopilot_kind != "px4":
             rates[mavlink.MAVLINK_MSG_ID_HEARTBEAT] = p.heartbeat_request_hz

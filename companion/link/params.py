@@ -103,6 +103,10 @@ class LinkParams:
         2.0, lo=0.0, hi=50.0, doc="requested EXTENDED_SYS_STATE rate"
     )
     sys_status_hz: float = bounded(2.0, lo=0.0, hi=50.0, doc="requested SYS_STATUS rate")
+    gps_raw_hz: float = bounded(
+        2.0, lo=0.0, hi=50.0, doc="requested GPS_RAW_INT rate (its fix type shows a GPS loss "
+        "first)"
+    )
     ekf_status_hz: float = bounded(
         2.0, lo=0.0, hi=50.0, doc="requested EKF_STATUS_REPORT rate (ArduPilot only)"
     )

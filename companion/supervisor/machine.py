@@ -331,8 +331,9 @@ class Supervisor:
 
     def _brake(self, obs: Observation, reason: str) -> Setpoint:
         self._unhealthy_since_s = obs.now_s
+        why = {} if obs.position_fault is None else {"why": obs.position_fault}
         self._go(obs, State.BRAKING, reason, odom_age_s=f"{obs.odometry_age_s:.2f}",
-                 scan_age_s=f"{obs.scan_age_s:.2f}")
+                 scan_age_s=f"{obs.scan_age_s:.2f}", **why)
         return Setpoint.ZERO
 
     def _stale_reason(self, obs: Observation) -> str | None:

@@ -78,6 +78,7 @@ class ArduPilot(Autopilot):
 
     name = "ardupilot"
     autopilot_type = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    gps_fix_type = 6  # what ArduCopter SITL's simulated GPS reports (GPS_RAW_INT, measured)
     projection = "equirect"  # Location::offset
     flight_sw_version = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
     setpoint_frames = frozenset({

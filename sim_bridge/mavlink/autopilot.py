@@ -128,6 +128,7 @@ class Autopilot:
     flight_sw_version = 0
     setpoint_frames: frozenset[int] = frozenset()
     default_intervals_s: ClassVar[dict[int, float]] = {}
+    gps_fix_type = 3  # GPS_RAW_INT.fix_type once the GPS is ready (3D)
     refused_streams: frozenset[int] = frozenset()
     acks_set_mode = False  # answer the SET_MODE message with COMMAND_ACK command=11
     prearm_present = True  # SYS_STATUS marks MAV_SYS_STATUS_PREARM_CHECK present
@@ -381,6 +382,7 @@ class Autopilot:
             r.MAVLINK_MSG_ID_LOCAL_POSITION_NED, r.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
             r.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, r.MAVLINK_MSG_ID_HOME_POSITION, MSG_ODOMETRY,
             r.MAVLINK_MSG_ID_EKF_STATUS_REPORT, r.MAVLINK_MSG_ID_MISSION_CURRENT,
+            r.MAVLINK_MSG_ID_GPS_RAW_INT,
         }) - self.refused_streams
 
     def handle_request_data_stream(self, msg: Any) -> None:

@@ -79,6 +79,11 @@ def build(ap: Autopilot, msg_id: int, now_s: float) -> Any | None:
         hdg = round(math.degrees(yaw) % 360.0 * 100) % 36000
         return ap.mav.global_position_int_encode(
             t_ms, lat, lon, alt, rel, *[round(x * 100) for x in vel.tolist()], hdg)
+    if msg_id == r.MAVLINK_MSG_ID_GPS_RAW_INT:
+        lat, lon, alt, _ = global_position(ap, pos)
+        fix, sats = (ap.gps_fix_type, 10) if ap.booted else (r.GPS_FIX_TYPE_NO_FIX, 3)
+        return ap.mav.gps_raw_int_encode(int(now_s * 1e6), fix, lat, lon, alt, 80, 120,
+                                         round(float(np.hypot(*vel[:2])) * 100), 0, sats)
     if msg_id == r.MAVLINK_MSG_ID_HOME_POSITION:
         if not ap.booted:
             return None

@@ -17,16 +17,17 @@ Windows are ``[at_s, at_s + duration_s)``; a duration of 0 disables the fault.
   ``reset_counter`` is 1 instead of 0 (PX4 sends it there, from vehicle_odometry's
   reset_counter; ArduPilot's LOCAL_POSITION_NED has no such field and announces nothing). The
   vehicle itself does not move.
-- ``gps_loss_at_s`` / ``gps_loss_s``: the GPS stops; the estimate dead-reckons on, and the
-  odometry keeps coming (PX4's ODOMETRY stream sends whatever vehicle_odometry holds). What
-  each firmware reports, from the start of the window: SYS_STATUS's GPS health bit cleared
-  (PX4: present stays set; ArduPilot: present and enabled cleared as well, its GPS status
-  having fallen to NO_GPS, GCS_Common.cpp update_sensor_status_flags); ArduPilot's
-  EKF_STATUS_REPORT without POS_HORIZ_ABS / PRED_POS_HORIZ_ABS (EKF3 updateFilterStatus:
-  horiz_pos_abs = doingNormalGpsNav); PX4 stops LOCAL_POSITION_NED once the position is no
-  longer valid, EKF2_NOAID_TOUT (5 s) in (streams/LOCAL_POSITION_NED.hpp sends only with
-  xy_valid and v_xy_valid). The firmwares report the loss after their own timeouts (GPS driver
-  4 s, EKF position timeout); here it is at once. Neither personality's failsafe acts on it.
+- ``gps_loss_at_s`` / ``gps_loss_s``: the GPS stops; the estimate dead-reckons on and the
+  odometry keeps coming (PX4's ODOMETRY stream sends whatever vehicle_odometry holds).
+  ArduPilot, as ArduCopter 4.7.0-dev SITL did with SIM_GPS1_ENABLE 0 (measured on the
+  ground, docs/faults.md row 10): GPS_RAW_INT fix_type 1 and 3 satellites from the start
+  (0.5 s after, there), SYS_STATUS's GPS bits unchanged (still present and healthy 14 s
+  later), EKF_STATUS_REPORT without POS_HORIZ_REL / ABS and PRED_POS_HORIZ_REL / ABS
+  (flags 831 -> 39) from GPS_LOSS_EKF_S on. PX4, from its source (not measured): GPS_RAW_INT
+  without a fix and SYS_STATUS's GPS health bit cleared from the start, LOCAL_POSITION_NED
+  stopped once the position is invalid, EKF2_NOAID_TOUT (5 s) in
+  (streams/LOCAL_POSITION_NED.hpp sends only with xy_valid and v_xy_valid). Neither
+  personality's failsafe acts on it (ArduCopter's EKF failsafe changed to LAND 8.1 s in).
 """
 
 from __future__ import annotations
@@ -43,8 +44,10 @@ ODOMETRY_MESSAGES = frozenset({"LOCAL_POSITION_NED", "ODOMETRY", "ATTITUDE",
                                "GLOBAL_POSITION_INT"})
 _NAN_FIELDS = frozenset({"x", "y", "z", "vx", "vy", "vz"})
 _SENSOR_GPS = 32  # MAV_SYS_STATUS_SENSOR_GPS
-_EKF_ABS = 16 | 512  # EKF_POS_HORIZ_ABS | EKF_PRED_POS_HORIZ_ABS
+_EKF_HORIZ = 8 | 16 | 256 | 512  # EKF_POS_HORIZ_REL / ABS, EKF_PRED_POS_HORIZ_REL / ABS
+_NO_FIX = 1  # GPS_FIX_TYPE_NO_FIX
 PX4_NOAID_TIMEOUT_S = 5.0  # EKF2_NOAID_TOUT default: the position invalid this long after
+GPS_LOSS_EKF_S = 7.2  # ArduCopter SITL: EKF3 lost its horizontal position this long after
 
 
 class FaultConfigError(ValueError):
@@ -153,13 +156,12 @@ class Faults:
         if not _in_window(now_s, p.gps_loss_at_s, p.gps_loss_s):
             return msg
         kind = msg.get_type()
-        if kind == "SYS_STATUS":
+        if kind == "GPS_RAW_INT":
+            msg.fix_type, msg.satellites_visible = _NO_FIX, 3
+        elif kind == "SYS_STATUS" and not ardupilot:
             msg.onboard_control_sensors_health &= ~_SENSOR_GPS
-            if ardupilot:
-                msg.onboard_control_sensors_present &= ~_SENSOR_GPS
-                msg.onboard_control_sensors_enabled &= ~_SENSOR_GPS
-        elif kind == "EKF_STATUS_REPORT" and ardupilot:
-            msg.flags &= ~_EKF_ABS
+        elif kind == "EKF_STATUS_REPORT" and now_s >= p.gps_loss_at_s + GPS_LOSS_EKF_S:
+            msg.flags &= ~_EKF_HORIZ
         elif kind == "LOCAL_POSITION_NED" and not ardupilot and (
                 now_s >= p.gps_loss_at_s + PX4_NOAID_TIMEOUT_S):
             return None

@@ -5,7 +5,8 @@ GPS loss on ArduCopter SITL: the daemon flies forest_a through ``scp-sim proxy``
 FLYING a ground station on SERIAL1 sets the SITL's GPS off with PARAM_SET (``SIM_GPS1_ENABLE``
 0 in this 4.7.0-dev build, ``SIM_GPS_DISABLE`` 1 in releases before 4.6: the firmware's own
 PARAM_VALUE answer says which name it has). What the EKF and the failsafes do is read from
-the firmware's STATUSTEXT and HEARTBEAT; what the daemon does from its flight log.
+the firmware's STATUSTEXT and HEARTBEAT; what the daemon does from its flight log: it must
+brake (``position_invalid``) before the EKF failsafe takes the mode.
 """
 
 from __future__ import annotations
@@ -106,7 +107,10 @@ def test_gps_loss_on_arducopter(tmp_path):
             fh.close()
     states = _flight_states(tmp_path / "logs")
     t0 = next(r["t"] for r in states if r["to_state"] == "FLYING")
-    after = [(r["to_state"], r["reason"][:60]) for r in states if r["t"] > t0]
+    # daemon log time -> seconds after GPS off (FLYING was seen within one 0.2 s poll)
+    off_s = t0 + (t_off - t_flying)
+    after = [(round(r["t"] - off_s, 1), r["to_state"], r["reason"][:70]) for r in states
+             if r["t"] > t0]
     summary = json.loads((tmp_path / "summary.json").read_text())
     record = json.loads((tmp_path / "record.json").read_text())["summary"]
     print(f"FAULT gps_loss_arducopter: {name}={value:g} accepted; daemon rc {rc} "
@@ -114,4 +118,5 @@ def test_gps_loss_on_arducopter(tmp_path):
           f"after FLYING {after}; firmware modes {modes}; STATUSTEXT {texts}; collisions "
           f"{record.get('collisions')}, truth clearance {record.get('min_clearance_m')}")
     assert rc in (4, 5, 9, 10), summary  # the daemon left: pilot's / failsafe's mode, or down
+    assert any(s == "BRAKING" and "position_invalid" in r for _, s, r in after), after
     assert record.get("collisions") == 0

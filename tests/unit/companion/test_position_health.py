@@ -31,6 +31,19 @@ def test_tracker_names_a_gps_that_was_healthy_and_no_longer_is():
     assert st.position_fault() is None
 
 
+def test_tracker_names_a_gps_fix_lost_after_it_had_one():
+    st = VehicleStateTracker()
+    st.update(ev.GpsFix(0.0, 1))  # no fix yet on the ground: not a loss
+    assert st.position_fault() is None
+    st.update(ev.GpsFix(1.0, 3))
+    assert st.position_fault() is None
+    st.update(ev.GpsFix(2.0, 1))  # ArduCopter 0.5 s after SIM_GPS1_ENABLE 0
+    st.update(health(2.0, True))  # while SYS_STATUS still says healthy
+    assert st.position_fault() == "gps_no_fix"
+    st.update(ev.GpsFix(3.0, 6))
+    assert st.position_fault() is None
+
+
 def test_tracker_names_an_ekf_without_absolute_position_after_the_gps_was_good():
     st = VehicleStateTracker()
     st.update(ev.EkfStatus(0.0, False, 1 | 128))  # booting: constant position mode
@@ -51,6 +64,7 @@ def test_invalid_position_brakes_without_asking_for_a_hold_then_resumes():
     d = sup.step(obs(1.0, position_fault="gps_lost"))
     assert d.state is State.BRAKING and d.setpoint is Setpoint.ZERO
     assert "reason=position_invalid" in d.transition.reason
+    assert "why=gps_lost" in d.transition.reason
     for t in (1.5, 2.1, 5.0, 20.0):
         d = sup.step(obs(t, position_fault="gps_lost"))
         assert (d.state, d.setpoint, d.requests) == (State.BRAKING, Setpoint.ZERO, ())

@@ -86,21 +86,23 @@ def sys_status(present: int, health: int):
 
 
 def test_gps_loss_says_so_as_each_firmware_does(rng):
-    f = Faults(FaultParams(gps_loss_at_s=10.0, gps_loss_s=8.0), rng)
+    f = Faults(FaultParams(gps_loss_at_s=10.0, gps_loss_s=10.0), rng)
     gps, allbits = mavlink.MAV_SYS_STATUS_SENSOR_GPS, 0xFFFF
-    ekf = mavlink.EKF_POS_HORIZ_ABS | mavlink.EKF_PRED_POS_HORIZ_ABS | mavlink.EKF_ATTITUDE
     lpos = MAV.local_position_ned_encode(0, 1.0, 2.0, -1.5, 0.0, 0.0, 0.0)
-    before = f.gps(sys_status(allbits, allbits), 9.9, ardupilot=True)
-    assert before.onboard_control_sensors_health & gps  # outside the window: untouched
+    before = f.gps(MAV.gps_raw_int_encode(0, 6, 0, 0, 0, 80, 120, 0, 0, 10), 9.9, True)
+    assert before.fix_type == 6  # outside the window: untouched
+    fix = f.gps(MAV.gps_raw_int_encode(0, 6, 0, 0, 0, 80, 120, 0, 0, 10), 10.0, True)
+    assert (fix.fix_type, fix.satellites_visible) == (1, 3)
     px4 = f.gps(sys_status(allbits, allbits), 10.0, ardupilot=False)
     assert px4.onboard_control_sensors_present & gps
     assert not px4.onboard_control_sensors_health & gps
     ap = f.gps(sys_status(allbits, allbits), 10.0, ardupilot=True)
-    assert not ap.onboard_control_sensors_present & gps  # ArduPilot: NO_GPS, not present
-    rep = f.gps(MAV.ekf_status_report_encode(ekf, 0, 0, 0, 0, 0), 11.0, ardupilot=True)
-    assert rep.flags == mavlink.EKF_ATTITUDE
+    assert ap.onboard_control_sensors_health & gps  # ArduCopter SITL: still healthy
+    # the EKF: flags 831 -> 39 7.2 s in, as ArduCopter SITL reported them
+    assert f.gps(MAV.ekf_status_report_encode(831, 0, 0, 0, 0, 0), 17.1, True).flags == 831
+    assert f.gps(MAV.ekf_status_report_encode(831, 0, 0, 0, 0, 0), 17.2, True).flags == 39
     # PX4 stops LOCAL_POSITION_NED once the position is invalid (EKF2_NOAID_TOUT in)
     assert f.gps(lpos, 14.9, ardupilot=False) is lpos
     assert f.gps(lpos, 15.0, ardupilot=False) is None
     assert f.gps(lpos, 15.0, ardupilot=True) is lpos
-    assert f.gps(lpos, 18.0, ardupilot=False) is lpos  # the GPS is back
+    assert f.gps(lpos, 20.0, ardupilot=False) is lpos  # the GPS is back

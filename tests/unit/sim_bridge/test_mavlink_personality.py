@@ -251,7 +251,7 @@ def test_px4_ignores_request_data_stream_and_honours_message_interval():
     assert ap.intervals_s == before
     assert _ack(_cmd(ap, 511, 331, -1)).result == 0 and 331 not in ap.intervals_s
     assert _ack(_cmd(ap, 511, 331, 0)).result == 0 and ap.intervals_s[331] == pytest.approx(1 / 30)
-    assert _ack(_cmd(ap, 511, 24, 100000)).result == mavlink.MAV_RESULT_FAILED  # not simulated
+    assert _ack(_cmd(ap, 511, 27, 100000)).result == mavlink.MAV_RESULT_FAILED  # not simulated
     assert _ack(_cmd(ap, 511, 0, 100000)).result == mavlink.MAV_RESULT_FAILED  # HEARTBEAT
 
 
