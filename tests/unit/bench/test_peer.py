@@ -5,6 +5,9 @@ import sys
 
 import pytest
 
+# scipy.stats (imported by the table module) probes sys.modules["torch"] at import: loaded
+# before a test hides torch as None (a user without torch has no such entry at all)
+import companion.bench.table  # noqa: F401
 from companion.bench import peer
 from companion.bench.speed import forest_cylinders
 from companion.cli.bench import main
