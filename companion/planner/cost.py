@@ -1,10 +1,10 @@
 """The paper's trajectory cost, one small function per term, and its analytic gradient.
 
-S_k = sum_t [dx' Q dx + 0.5 u' R u + w_d / d + C(u)] + collision_cost * #(t >= t_contact)
+S_k = sum_t [dx' Q dx + 0.5 u' R u + w_d / d + C(u) + M(d)] + collision_cost * #(t >= t_contact)
 
 t_contact is the first step with d <= r_collision: a collision is a crash, so every step from
 it on counts (counting only the steps inside made a quick crossing of a trunk cheaper than a
-slow one, and the planner chose it).
+slow one, and the planner chose it). M(d), the soft margin, is 0 unless configured.
 
 The sum runs over the T predicted states x_1..x_T that follow the T controls u_0..u_{T-1}
 (the paper writes x_0..x_{T-1}; x_0 is the measured state, common to every sample, so this
@@ -78,6 +78,16 @@ def collision_cost(d: np.ndarray, collision_distance_m: float, cost: float) -> n
     """cost per step from the first with d <= collision_distance_m on; d (..., T)."""
     crashed = np.logical_or.accumulate(d <= collision_distance_m, axis=-1)
     return cost * np.count_nonzero(crashed, axis=-1)
+
+
+def soft_margin_cost(d: np.ndarray, collision_distance_m: float, margin_m: float,
+                     weight: float) -> np.ndarray:
+    """sum_t weight * ((collision_distance_m + margin_m - d) / margin_m)^2 over the steps
+    with d inside that margin (capped at weight below the collision distance); d (..., T)."""
+    if margin_m <= 0.0 or weight <= 0.0:
+        return np.zeros(d.shape[:-1])
+    depth = np.clip((collision_distance_m + margin_m - d) / margin_m, 0.0, 1.0)
+    return weight * (depth * depth).sum(axis=-1)
 
 
 COLLISION_RAMP_M = 0.05  # depth over which the gradient's collision ramp climbs (see below)
@@ -201,7 +211,7 @@ class TrajectoryCost:
         """(cost_terms, gcoef, g_grid, q_h) as the kernels take them."""
         p = self.params
         terms = np.array([p.obstacle_weight_m, p.min_distance_m, p.collision_distance_m,
-                          p.collision_cost])
+                          p.collision_cost, p.soft_margin_m, p.soft_margin_weight])
         if geodesic is None:
             return terms, NO_GEODESIC, np.zeros(5), 0.0
         return terms, *geodesic.kernel_grid(), geodesic.weight_h
@@ -209,9 +219,10 @@ class TrajectoryCost:
     def obstacle_part(self, d: np.ndarray) -> np.ndarray:
         """The distance-dependent terms: w_d / d and collisions, (...)."""
         p = self.params
-        return obstacle_cost(d, p.obstacle_weight_m, p.min_distance_m) + collision_cost(
-            d, p.collision_distance_m, p.collision_cost
-        )
+        return (obstacle_cost(d, p.obstacle_weight_m, p.min_distance_m)
+                + collision_cost(d, p.collision_distance_m, p.collision_cost)
+                + soft_margin_cost(d, p.collision_distance_m, p.soft_margin_m,
+                                   p.soft_margin_weight))
 
     def gradient(
         self,
@@ -232,6 +243,11 @@ class TrajectoryCost:
             d_pos = geodesic.gradient(pos)
         barrier = np.where(d > p.min_distance_m, -p.obstacle_weight_m / (d * d), 0.0)
         barrier -= np.where(d <= p.collision_distance_m, self._collision_slope, 0.0)
+        if p.soft_margin_m > 0.0 and p.soft_margin_weight > 0.0:
+            depth = (p.collision_distance_m + p.soft_margin_m - d) / p.soft_margin_m
+            inside = (depth > 0.0) & (depth < 1.0)
+            barrier -= np.where(inside, 2.0 * p.soft_margin_weight * depth / p.soft_margin_m,
+                                0.0)
         d_pos += barrier[..., None] * grad_d
         speed = np.linalg.norm(ctrl, axis=-1, keepdims=True)
         over = speed > p.speed_max_m_s

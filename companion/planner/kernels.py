@@ -66,6 +66,23 @@ def _bilinear(coef, stride, top_i, top_j, last_i, last_j, origin_n, origin_e, in
 
 
 @njit(cache=True, inline="always")
+def _soft_margin(d, collision_d, margin, weight):
+    """One step of cost.soft_margin_cost."""
+    if margin <= 0.0 or d >= collision_d + margin:
+        return 0.0
+    depth = min((collision_d + margin - d) / margin, 1.0)
+    return weight * depth * depth
+
+
+@njit(cache=True, inline="always")
+def _soft_margin_slope(d, collision_d, margin, weight):
+    """d/dd of ``_soft_margin`` (0 below the collision distance, where it is capped)."""
+    if margin <= 0.0 or d >= collision_d + margin or d <= collision_d:
+        return 0.0
+    return -2.0 * weight * (collision_d + margin - d) / (margin * margin)
+
+
+@njit(cache=True, inline="always")
 def _crash_cost(hit, d, t, T, collision_d, collision_cost):
     """cost.collision_cost, added once at the first contact: collision_cost for it and each
     of the T - t - 1 steps after it. hit: contact at an earlier step; returns (hit, cost)."""
@@ -153,7 +170,8 @@ def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef,
     pos (K, T+1, 3), ctrl (K, T, 3); the distance comes from the scan field (fcoef (nx*ny, 4)
     float32, f_shape, f_grid as ``fd_ne_costs``) or, with an empty fcoef, from ``cylinders``
     (N, 3), exactly, among the few that can be nearest to each CHUNK_STEPS states;
-    cost_terms (w_d, min_d, collision_d, collision_cost); with a geodesic grid (gcoef, g_grid
+    cost_terms (w_d, min_d, collision_d, collision_cost, soft_margin, soft_weight); with a
+    geodesic grid (gcoef, g_grid
     as ``fd_ne_costs``) the goal term is Q_h geo^2 + q[2] dz^2, else sum_j q_j dx_j^2;
     goal (3,), q (3,), r (3,) the diagonals of Q and R; speed_terms (u_max, w_v)."""
     K, T = ctrl.shape[0], ctrl.shape[1]
@@ -163,6 +181,7 @@ def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef,
     f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
     f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
     w_d, min_d, col_d, col_c = cost_terms[0], cost_terms[1], cost_terms[2], cost_terms[3]
+    soft_m, soft_w = cost_terms[4], cost_terms[5]
     geo = gcoef.shape[0] > 0
     gn_ = int(g_grid[0]) if geo else 2
     g_top = gn_ - 1.0
@@ -192,7 +211,7 @@ def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef,
                     dk = _nearest_cylinder(n0, e0, cylinders, cand, m)
                 d[k, t] = dk
                 hit, crash = _crash_cost(hit, dk, t, T, col_d, col_c)
-                acc += w_d / max(dk, min_d) + crash
+                acc += w_d / max(dk, min_d) + crash + _soft_margin(dk, col_d, soft_m, soft_w)
                 if geo:
                     g = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe, g_inv,
                                   g_res, n0, e0)[0]
@@ -260,6 +279,7 @@ def analytic_gradient(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, 
     f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
     f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
     w_d, min_d, col_d = cost_terms[0], cost_terms[1], cost_terms[2]
+    soft_m, soft_w = cost_terms[4], cost_terms[5]
     geo = gcoef.shape[0] > 0
     gn_ = int(g_grid[0]) if geo else 2
     g_top = gn_ - 1.0
@@ -284,6 +304,7 @@ def analytic_gradient(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                 barrier = -w_d / (dk * dk) if dk > min_d else 0.0
                 if dk <= col_d:
                     barrier -= collision_slope
+                barrier += _soft_margin_slope(dk, col_d, soft_m, soft_w)
                 p0, p1 = barrier * sn, barrier * se
                 if geo:
                     g, gsn, gse = _value_and_slope(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2,
@@ -318,10 +339,10 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
 
     north, east (K, T): predicted states pos[:, 1:]; hG (M, T); fcoef (nx*ny, 4) float32,
     f_shape (nx, ny), f_grid (origin_n, origin_e, inv_res, res), or an empty fcoef and the
-    exact ``cylinders`` (N, 3) as ``batch_costs``; cost_terms (w_d, min_d, collision_d,
-    collision_cost); gcoef (n*n, 4) with g_grid (n, origin_n, origin_e, inv_res, res), or an
-    empty gcoef for no geodesic term. On the field, a move that stays inside its cell changes
-    a bilinear value by move x slope (exactly, up to rounding); one that leaves it is looked up.
+    exact ``cylinders`` (N, 3) as ``batch_costs``; cost_terms as ``batch_costs``; gcoef
+    (n*n, 4) with g_grid (n, origin_n, origin_e, inv_res, res), or an empty gcoef for no
+    geodesic term. On the field, a move that stays inside its cell changes a bilinear value
+    by move x slope (exactly, up to rounding); one that leaves it is looked up.
     """
     K, T = north.shape
     M = hG.shape[0]
@@ -330,6 +351,7 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
     f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
     f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
     w_d, min_d, col_d, col_c = cost_terms[0], cost_terms[1], cost_terms[2], cost_terms[3]
+    soft_m, soft_w = cost_terms[4], cost_terms[5]
     geo = gcoef.shape[0] > 0
     gn_ = int(g_grid[0]) if geo else 2
     g_top = gn_ - 1.0
@@ -362,7 +384,7 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                     fn = fe = sn = se = 0.0
                     inside = False
                 hit, crash = _crash_cost(hit, d, t, T, col_d, col_c)
-                base = w_d / max(d, min_d) + crash
+                base = w_d / max(d, min_d) + crash + _soft_margin(d, col_d, soft_m, soft_w)
                 g = gfn = gfe = gsn = gse = 0.0
                 g_inside = False
                 if geo:
@@ -381,7 +403,7 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                         d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
                                        f_res, n0 + move, e0)[0]
                     hit_n[m], crash = _crash_cost(hit_n[m], d1, t, T, col_d, col_c)
-                    s_n = w_d / max(d1, min_d) + crash
+                    s_n = w_d / max(d1, min_d) + crash + _soft_margin(d1, col_d, soft_m, soft_w)
                     # east
                     if not field:
                         d1 = _nearest_cylinder(n0, e0 + move, cylinders, cand, m_c)
@@ -391,7 +413,7 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                         d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
                                        f_res, n0, e0 + move)[0]
                     hit_e[m], crash = _crash_cost(hit_e[m], d1, t, T, col_d, col_c)
-                    s_e = w_d / max(d1, min_d) + crash
+                    s_e = w_d / max(d1, min_d) + crash + _soft_margin(d1, col_d, soft_m, soft_w)
                     if geo:
                         if g_inside and 0.0 < gfn + move * g_inv < 1.0:
                             g1 = g + move * gsn
@@ -458,15 +480,15 @@ def warm_up() -> None:
     pts = np.zeros((1, 2))
     fcoef = np.zeros((4, 4), dtype=np.float32)
     fd_ne_costs(pts, pts, np.zeros((1, 2)), fcoef, np.array([2, 2], dtype=np.int64),
-                np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
+                np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(6), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0)
     batch_costs(np.zeros((1, 2, 3)), np.zeros((1, 1, 3)), fcoef, np.array([2, 2], dtype=np.int64),
-                np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
+                np.array([0.0, 0.0, 1.0, 1.0]), NO_CYLINDERS, np.ones(6), np.zeros((4, 4)),
                 np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0, np.zeros(3), np.ones(3), np.ones(3),
                 np.ones(2))
     analytic_gradient(np.zeros((1, 2, 3)), np.zeros((1, 1, 3)), fcoef,
                       np.array([2, 2], dtype=np.int64), np.array([0.0, 0.0, 1.0, 1.0]),
-                      NO_CYLINDERS, np.ones(4), np.zeros((4, 4)),
+                      NO_CYLINDERS, np.ones(6), np.zeros((4, 4)),
                       np.array([2.0, 0.0, 0.0, 1.0, 1.0]), 1.0, np.zeros(3), np.ones(3),
                       np.ones(3), np.ones(2), 1.0, np.zeros((1, 1)), np.zeros((1, 1)))
     fd_state_costs(np.zeros((1, 3, 3)), np.zeros((1, 2, 3)), np.zeros((1, 2)), np.zeros((1, 2)),

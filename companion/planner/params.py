@@ -125,7 +125,10 @@ class CostParams:
     ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision:
     it and every later step add ``collision_cost`` (far above any detour: a 20 m detour costs
     ~1e4), so an early crash costs more than a late one and a quick one no less than a slow
-    one. ``w_d / d`` uses
+    one. Within ``soft_margin_m`` beyond that distance a step costs up to
+    ``soft_margin_weight``, falling quadratically to 0 at its outer edge: a margin the planner
+    keeps where there is room and gives up in a gap too narrow for it (off by default; the
+    narrow-gap profile in docs/results.md). ``w_d / d`` uses
     ``max(d, min_distance_m)`` so it stays finite.
 
     ``goal_metric``: ``euclidean`` is the paper's dx'Q dx; ``geodesic`` (beyond the paper, the
@@ -155,6 +158,8 @@ class CostParams:
     vehicle_radius_m: float = 0.3
     safety_margin_m: float = 0.2
     collision_cost: float = 1.0e5  # per step from the first collision on
+    soft_margin_m: float = 0.0  # beyond the collision distance: the soft margin's width
+    soft_margin_weight: float = 0.0  # its cost per step at the collision distance
     min_distance_m: float = 0.05
     goal_metric: str = "geodesic"  # cost-to-go; "euclidean": the paper's straight line
     goal_grid_half_width_m: float = 15.0  # covers the 12 m sensor range and the horizon
@@ -179,6 +184,9 @@ class CostParams:
         _non_negative("cost.vehicle_radius_m", self.vehicle_radius_m)
         _non_negative("cost.safety_margin_m", self.safety_margin_m)
         _non_negative("cost.collision_cost", self.collision_cost)
+        _non_negative("cost.soft_margin_m", self.soft_margin_m)
+        _at_most("cost.soft_margin_m", self.soft_margin_m, 2.0)
+        _non_negative("cost.soft_margin_weight", self.soft_margin_weight)
         _positive("cost.min_distance_m", self.min_distance_m)
         _choice("cost.goal_metric", self.goal_metric, GOAL_METRICS)
         _positive("cost.goal_grid_half_width_m", self.goal_grid_half_width_m)

@@ -9,6 +9,7 @@ from companion.planner.cost import (
     control_cost,
     goal_cost,
     obstacle_cost,
+    soft_margin_cost,
     speed_cost,
 )
 from companion.planner.kernels import fd_ne_costs
@@ -149,3 +150,49 @@ def test_numeric_gradient_equals_full_forward_differences(rng):
     numeric = planner._numeric_gradient(ctx, planner._evaluate(ctx, noise))
     full = _differences(planner, ctx, noise, planner.config.svgd.fd_step_m_s, central=False)
     np.testing.assert_allclose(numeric, full, rtol=1e-6, atol=1e-4)
+
+
+def test_the_soft_margin_prices_clearance_inside_it_and_nothing_beyond():
+    d = np.array([[1.0, 0.6, 0.5, 0.4, 0.3]])  # collision distance 0.4, margin 0.2
+    expected = 50.0 * (0.0 + 0.0 + 0.25 + 1.0 + 1.0)
+    np.testing.assert_allclose(soft_margin_cost(d, 0.4, 0.2, 50.0), [expected])
+    np.testing.assert_allclose(soft_margin_cost(d, 0.4, 0.0, 50.0), [0.0])
+
+
+def test_the_compiled_soft_margin_matches_the_numpy_cost_and_gradient():
+    params = CostParams(safety_margin_m=0.05, soft_margin_m=0.25, soft_margin_weight=50.0)
+    cost = TrajectoryCost(params)
+    T = 40
+    t = np.arange(T + 1)[:, None] * 0.05
+    tree = CylinderDistance(np.array([[1.0, 0.0, 0.3]]))
+    pos = np.stack([np.concatenate([t * v, 0 * t + e, 0 * t - 1.0], axis=1)
+                    for v, e in ((1.0, 0.72), (1.2, -0.8), (0.8, 0.88))])  # 0.42-0.58 m off
+    ctrl = np.diff(pos, axis=1) / 0.05
+    goal = np.array([5.0, 0.0, -1.0])
+    d, fast = cost.score(pos, ctrl, tree, goal)
+    assert np.all(d > params.collision_distance_m)
+    assert np.any(d < params.collision_distance_m + params.soft_margin_m)
+    np.testing.assert_allclose(fast, cost.from_parts(pos, ctrl, d, goal), rtol=1e-12)
+    hG = np.array([np.linspace(0.0, 0.02, T)])
+    moved = fd_ne_costs(pos[:, 1:, 0], pos[:, 1:, 1], hG, *cost.kernel_args(tree, None))
+    for axis in (0, 1):
+        shifted = pos.copy()
+        shifted[:, 1:, axis] += hG[0]
+        change = (cost.obstacle_part(cost.distances(shifted, tree))
+                  - cost.obstacle_part(cost.distances(pos, tree)))
+        np.testing.assert_allclose(moved[:, 0, axis], change, rtol=1e-9, atol=1e-6)
+    # the gradient's distance part against central differences of the cost
+    _, _, grad = cost.gradient(pos, ctrl, goal, tree)
+    h = 1e-6
+    for k, step in ((0, 10), (1, 20)):
+        for axis in (0, 1):
+            up, low = pos.copy(), pos.copy()
+            up[k, step + 1, axis] += h
+            low[k, step + 1, axis] -= h
+            numeric = (cost.from_parts(up, ctrl, cost.distances(up, tree), goal)[k]
+                       - cost.from_parts(low, ctrl, cost.distances(low, tree), goal)[k]) / (2 * h)
+            np.testing.assert_allclose(grad.d_pos[k, step, axis], numeric, rtol=1e-5, atol=1e-5)
+    G, B = np.random.default_rng(0).standard_normal((2, T, 4))
+    compiled = cost.theta_gradient(pos, ctrl, goal, tree, None, G, B)
+    np.testing.assert_allclose(compiled, G.T @ grad.d_pos + B.T @ grad.d_ctrl, rtol=1e-9,
+                               atol=1e-9)
