@@ -65,6 +65,9 @@ class GeodesicGoal:
         self._coef = bilinear_coefficients(values)  # (n*n, 4): one gather per lookup, as the field
         self._n = n
         self._inv_res = 1.0 / self.resolution_m
+        # built once: the kernels ask for it ~10 times a planner step
+        self._kernel_grid = (self._coef, np.array([self._n, *self.origin_ne_m, self._inv_res,
+                                                   self.resolution_m]))
 
     @classmethod
     def build(
@@ -116,9 +119,9 @@ class GeodesicGoal:
 
     def kernel_grid(self) -> tuple[np.ndarray, np.ndarray]:
         """The grid as the compiled kernels read it: coefficients (n*n, 4) and (n, origin
-        north, origin east, 1 / resolution, resolution) in m."""
-        return self._coef, np.array([self._n, *self.origin_ne_m, self._inv_res,
-                                     self.resolution_m])
+        north, origin east, 1 / resolution, resolution) in m; the same arrays every call,
+        which the kernels only read."""
+        return self._kernel_grid
 
     def _locate(self, north_m: np.ndarray, east_m: np.ndarray):
         """Cell coefficients (..., 4), in-cell fractions (fn, fe) and the distance (m) the

@@ -117,6 +117,9 @@ class ScanDistanceField:
         self._shape = values.shape  # (nx, ny)
         self._coef = bilinear_coefficients(values)  # (nx*ny, 4) float32
         self._inv_res = 1.0 / self.resolution_m
+        # built once: the kernels ask for it ~10 times a planner step
+        self._kernel_grid = (self._coef, np.array(self._shape, dtype=np.int64),
+                             np.array([*self.origin_ne_m, self._inv_res, self.resolution_m]))
 
     @classmethod
     def from_points(
@@ -155,9 +158,9 @@ class ScanDistanceField:
 
     def kernel_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The grid as the compiled kernels read it: coefficients (nx*ny, 4) float32, shape
-        (nx, ny), and (origin north, origin east, 1 / resolution, resolution) in m."""
-        grid = np.array([*self.origin_ne_m, self._inv_res, self.resolution_m])
-        return self._coef, np.array(self._shape, dtype=np.int64), grid
+        (nx, ny), and (origin north, origin east, 1 / resolution, resolution) in m; the same
+        arrays every call, which the kernels only read."""
+        return self._kernel_grid
 
     def _locate(self, north_m: np.ndarray, east_m: np.ndarray):
         """Bilinear coefficients (..., 4) of each point's cell, its in-cell fractions (fn, fe)
