@@ -70,14 +70,17 @@ class FirmwareLink(Link):
     sent to anyone else. Datagrams from another address are dropped before parsing, counted
     in ``rejected_address`` and logged at most every 5 s, and everything is sent to the
     firmware's address only. After FIRMWARE_SILENT_S without a word from it (a SITL
-    restarted on a new port) the next autopilot HEARTBEAT may pin a new address.
+    restarted on a new port) the next autopilot HEARTBEAT may pin a new address. ``pins``
+    decides which HEARTBEAT may pin: with a signing key, one signed with it (a stranger who
+    speaks first, or while the firmware is silent, is not taken for it); without, any.
     udpout: only the address it sends to is heard. TCP and serial have one peer anyway.
     """
 
-    def __init__(self, name: str, conn: Any, clock: Callable[[], float] = time.monotonic
-                 ) -> None:
+    def __init__(self, name: str, conn: Any, clock: Callable[[], float] = time.monotonic,
+                 pins: Callable[[Any], bool] | None = None) -> None:
         super().__init__(name, conn)
         self._clock = clock
+        self._pins = pins
         self.udp = isinstance(conn, mavutil.mavudp)
         self.firmware_addr: tuple[str, int] | None = None
         if self.udp and not conn.udp_server:
@@ -105,7 +108,8 @@ class FirmwareLink(Link):
             msgs = self._parse(data)
             if addr != self.firmware_addr:
                 if not any(m.get_type() == "HEARTBEAT"
-                           and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID for m in msgs):
+                           and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+                           and (self._pins is None or self._pins(m)) for m in msgs):
                     self._reject(addr, now)
                     continue
                 log.warning("link=%s firmware at %s:%d; talking to it only", self.name, *addr)
@@ -282,7 +286,8 @@ def run_proxy(args: argparse.Namespace) -> int:
         signing = None
         if getattr(args, "signing_key", None):
             signing = AutopilotSigning(load_key(args.signing_key))
-        ap = FirmwareLink("autopilot", open_link(args.autopilot_url))
+        ap = FirmwareLink("autopilot", open_link(args.autopilot_url), pins=None if signing
+                          is None else lambda m: signing.signed_by_key(bytes(m.get_msgbuf())))
         comp = Link("companion", open_link(args.companion_url))
     except (WorldError, SigningKeyError, ValueError) as exc:
         print(f"scp-sim proxy: {exc}", file=sys.stderr)

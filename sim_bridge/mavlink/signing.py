@@ -103,12 +103,17 @@ class AutopilotSigning:
         self.timestamp = max([self.timestamp, now_ticks(), *(s.timestamp for s in self._states)])
         return self.timestamp
 
+    def signed_by_key(self, buf: bytes) -> bool:
+        """A signed MAVLink 2 frame whose signature this key made (nothing else checked)."""
+        return (len(buf) >= 25 and buf[0] == 0xFD and bool(buf[2] & 0x01)
+                and hmac.compare_digest(hashlib.sha256(self.key + buf[:-6]).digest()[:6],
+                                        buf[-6:]))
+
     def reason(self, buf: bytes, msg_id: int) -> str | None:
         """Why a frame is refused, or None to accept it."""
         if len(buf) < 12 or buf[0] != 0xFD or not buf[2] & 0x01:
             return None if msg_id in self.unsigned_ok else "unsigned"
-        if len(buf) < 25 or not hmac.compare_digest(
-                hashlib.sha256(self.key + buf[:-6]).digest()[:6], buf[-6:]):
+        if not self.signed_by_key(buf):
             return None if msg_id in self.unsigned_ok else "bad_signature"
         ticks = int.from_bytes(buf[-12:-6], "little")
         stream = (buf[-13], buf[5], buf[6])

@@ -8,7 +8,8 @@ SERIAL2 (channel 2) for probes and for a stranger holding a wrong key. The scrip
 what the firmware signs and what it answers (unsigned, wrong key, right key, a replay, right
 key but a timestamp of the wall clock just after the key was installed), then the daemon
 flies forest_a while the stranger keeps sending wrongly signed LAND commands to the firmware
-and wrongly signed HEARTBEATs and scans into the proxy (towards the daemon); at the end,
+and wrongly signed HEARTBEATs and scans into the proxy (which drops them: they come from
+another address than the firmware's); at the end,
 armed, a new SETUP_SIGNING. PX4: the SITL build here (2025-02) predates MAV_SIGN_CFG:
 ``probe_px4`` measures that it neither signs nor checks.
 
@@ -151,7 +152,8 @@ def _stranger(fwlink: Any, proxy_port: int, wrong: bytes, stop: threading.Event,
     """Until stop, every 0.25 s: a wrongly signed and an unsigned LAND command to the firmware
     on SERIAL2 (fwlink, the probes' link), and a wrongly signed HEARTBEAT (armed, mode LAND)
     and a scan with a trunk 0.4 m away in every direction into the proxy's autopilot port
-    (forwarded to the daemon byte for byte, from the proxy's address like the firmware's)."""
+    (which talks to the firmware's address only and drops them unparsed; were they forwarded,
+    they would reach the daemon from the proxy's address like the firmware's frames)."""
     _sign(fwlink, wrong, unix_to_ticks(time.time()) + 120 * 100_000)
     spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     spoof.signing.secret_key, spoof.signing.sign_outgoing = wrong, True
@@ -261,9 +263,12 @@ def fly_signed_arducopter(tmp: Path, timeout_s: float = 150.0) -> SignedFlight:
     result.facts["daemon_signing_lines"] = [line.split(": ", 1)[-1] for line in
                                             out.splitlines() if "signing" in line][:4]
     text = (tmp / "proxy.log").read_text() if (tmp / "proxy.log").is_file() else ""
-    result.facts["proxy_rejected"] = [line.split("signing_rejected=")[-1].strip()
-                                      for line in text.splitlines()
-                                      if "signing_rejected=" in line]
+    stops = [line for line in text.splitlines() if "signing_rejected=" in line]
+    result.facts["proxy_rejected"] = [
+        line.split("signing_rejected=")[-1].split(" rejected_address=")[0].strip()
+        for line in stops]
+    result.facts["proxy_rejected_address"] = [
+        int(line.split("rejected_address=")[-1]) for line in stops if "rejected_address=" in line]
     return result
 
 

@@ -36,15 +36,15 @@ def test_signed_flight_on_arducopter_and_a_stranger_is_ignored(tmp_path):
     assert not facts["wrong_key_acked"] and not facts["replay_acked"], facts
     assert facts["right_key_learned_acked"], facts
     assert "ERROR: Won't setup signing when armed" in facts["setup_signing_armed_texts"], facts
-    # the signed flight: reached, no collision, the stranger dropped by the daemon, nothing
-    # of ours dropped by the proxy, none of the firmware's frames refused
+    # the signed flight: reached, no collision, the stranger's frames into the proxy dropped
+    # there (not the firmware's address), nothing of ours dropped by the proxy, none of the
+    # firmware's frames refused by the daemon
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
     assert f.ground_truth["collisions"] == 0 and f.ground_truth["min_clearance_m"] >= 0.2, row
     rejected = f.summary["rejected"]
-    assert rejected.get("rejected_signing_bad_signature", 0) > 100, rejected
-    assert not {k for k in rejected if k.startswith("rejected_signing_")
-                and k != "rejected_signing_bad_signature"}, rejected
+    assert not {k for k in rejected if k.startswith("rejected_signing_")}, rejected
     assert facts["proxy_rejected"] == ["{}"], facts
+    assert facts["proxy_rejected_address"][0] > 100, facts
     assert facts["stranger_sent"]["land_to_firmware"] > 100, facts
 
 

@@ -75,3 +75,36 @@ def test_udpin_pins_the_firmware_and_ignores_strangers():
         firmware.close()
         stranger.close()
         link.conn.close()
+
+
+def test_with_a_key_only_a_heartbeat_signed_with_it_pins_the_firmware():
+    from sim_bridge.mavlink.signing import AutopilotSigning
+
+    key, wrong = bytes(range(32)), bytes(32)
+    signing = AutopilotSigning(key)
+
+    def signed(k: bytes) -> bytes:
+        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        mav.signing.secret_key, mav.signing.sign_outgoing = k, True
+        mav.signing.timestamp, mav.signing.link_id = 1, 1
+        return bytes(mav.heartbeat_encode(2, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 4)
+                     .pack(mav))
+
+    probe = udp()
+    port = probe.getsockname()[1]
+    probe.close()
+    link = FirmwareLink("autopilot", open_link(f"udpin:127.0.0.1:{port}"),
+                        pins=lambda m: signing.signed_by_key(bytes(m.get_msgbuf())))
+    firmware, stranger = udp(), udp()
+    try:
+        dest = ("127.0.0.1", port)
+        stranger.sendto(signed(wrong), dest)  # first, but with a wrong key: not the firmware
+        stranger.sendto(heartbeat(1), dest)  # unsigned: neither
+        firmware.sendto(signed(key), dest)
+        msgs = recv_all(link, 1)
+        assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
+        assert link.firmware_addr == firmware.getsockname() and link.rejected_address == 2
+    finally:
+        firmware.close()
+        stranger.close()
+        link.conn.close()
