@@ -15,7 +15,7 @@ def test_speed_prints_rows_and_targets(tmp_path, capsys):
     assert all(r["scan_field_ms"] > 0 for r in result["rows"])
     assert result["geodesic_build_ms"] > 0 and result["field_build_ms"] > 0
     for t in result["targets"]:
-        assert t["met"] == (t["ms"] <= t["limit_ms"])
+        assert t["met"] == (t["cpu_ms"] <= t["limit_ms"])  # judged on thread CPU time
         assert f"{'PASS' if t['met'] else 'MISS'}  {t['target']}" in printed
 
 
