@@ -9,9 +9,7 @@ not have are off: sample projection, the brake sample, and gamma < 1 (its update
 
 pytorch-mppi 0.9.1 semantics matched (pytorch_mppi/mppi.py): its running cost sees the state
 after each control, (x[t+1], u[t]) for t = 0..T-1, as ours sums x_1..x_T with u_0..u_{T-1};
-the distance terms go in its terminal cost, which gets the stored x_1..x_T whole (a crash
-counts every step from the first contact on, which a per-step running cost cannot see);
-no u_min / u_max (its box clamp; C(u) prices speed on both sides);
+no terminal cost; no u_min / u_max (its box clamp; C(u) prices speed on both sides);
 ``noise_sigma`` is the covariance diag(sigma^2); its nominal sequence starts at zero as ours.
 Left as it is: its total adds the perturbation term lambda sum_t U_t' Sigma^-1 noise_t (ours
 has none, see companion/planner/mppi.py), and command() shifts its nominal sequence one step
@@ -86,8 +84,7 @@ def peer_mppi(
     planner: MppiPlanner, cylinders: np.ndarray, goal_ned_m: np.ndarray, dtype: str
 ) -> MPPI:
     """pytorch-mppi's MPPI on the planner's problem in torch ``dtype`` (one of ``DTYPES``):
-    the planner's K, T, dt, sigma and lambda, and its ``cost_params`` in the running and
-    terminal costs.
+    the planner's K, T, dt, sigma and lambda, and its ``cost_params`` in the running cost.
 
     cylinders: (N, 3) [north_m, east_m, radius_m], N >= 1; goal_ned_m: (3,).
     """
@@ -109,29 +106,22 @@ def peer_mppi(
         return x + u * dt
 
     def running_cost(x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """The goal, control and speed terms of one step (K,): x = x[t+1] (K, 3), u = u[t]."""
+        """The paper's terms of one step (K,): x = x[t+1] (K, 3), u = u[t] (K, 3)."""
         dx = x - goal
         cost = (dx * dx) @ q + 0.5 * ((u * u) @ r)
         excess = torch.linalg.vector_norm(u, dim=1) - p.speed_max_m_s
-        return cost + torch.where(excess > 0, 1.0 + p.speed_weight_s_m * excess, 0.0)
-
-    def distance_cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """The distance terms over whole rollouts (1, K): states (1, K, T, 3) = x[1..T].
-        In pytorch-mppi's terminal cost, the one place that sees a whole trajectory: a
-        collision counts every step from the first contact on (cost.collision_cost)."""
-        dn = states[..., 0:1] - cyl_n  # (1, K, T, N)
-        de = states[..., 1:2] - cyl_e
-        d = (torch.sqrt(dn * dn + de * de) - cyl_r).amin(dim=-1)  # horizontal, to the surface
-        crashed = torch.cummax((d <= p.collision_distance_m).to(tdtype), dim=-1).values
-        return (p.obstacle_weight_m / torch.clamp(d, min=p.min_distance_m)
-                + p.collision_cost * crashed).sum(dim=-1)
+        cost = cost + torch.where(excess > 0, 1.0 + p.speed_weight_s_m * excess, 0.0)
+        dn = x[:, 0:1] - cyl_n  # (K, N)
+        de = x[:, 1:2] - cyl_e
+        d = (torch.sqrt(dn * dn + de * de) - cyl_r).amin(dim=1)  # horizontal, to the surface
+        cost = cost + p.obstacle_weight_m / torch.clamp(d, min=p.min_distance_m)
+        return cost + p.collision_cost * (d <= p.collision_distance_m).to(tdtype)
 
     sigma = tensor(config.mppi.noise_sigma_m_s)
     return MPPI(
         dynamics,
         running_cost,
         nx=3,
-        terminal_state_cost=distance_cost,
         noise_sigma=torch.diag(sigma * sigma),
         num_samples=config.mppi.num_samples,
         horizon=T,

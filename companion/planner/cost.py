@@ -1,10 +1,8 @@
 """The paper's trajectory cost, one small function per term, and its analytic gradient.
 
-S_k = sum_t [dx' Q dx + 0.5 u' R u + w_d / d + C(u) + M(d)] + collision_cost * #(t >= t_contact)
+S_k = sum_t [dx' Q dx + 0.5 u' R u + w_d / d + C(u) + M(d)] + collision_cost * #(d <= r_collision)
 
-t_contact is the first step with d <= r_collision: a collision is a crash, so every step from
-it on counts (counting only the steps inside made a quick crossing of a trunk cheaper than a
-slow one, and the planner chose it). M(d), the soft margin, is 0 unless configured.
+M(d), the soft margin, is 0 unless configured.
 
 The sum runs over the T predicted states x_1..x_T that follow the T controls u_0..u_{T-1}
 (the paper writes x_0..x_{T-1}; x_0 is the measured state, common to every sample, so this
@@ -75,9 +73,8 @@ def obstacle_cost(d: np.ndarray, w_d: float, min_distance_m: float) -> np.ndarra
 
 
 def collision_cost(d: np.ndarray, collision_distance_m: float, cost: float) -> np.ndarray:
-    """cost per step from the first with d <= collision_distance_m on; d (..., T)."""
-    crashed = np.logical_or.accumulate(d <= collision_distance_m, axis=-1)
-    return cost * np.count_nonzero(crashed, axis=-1)
+    """cost per step with d <= collision_distance_m."""
+    return cost * np.count_nonzero(d <= collision_distance_m, axis=-1)
 
 
 def soft_margin_cost(d: np.ndarray, collision_distance_m: float, margin_m: float,
@@ -102,7 +99,6 @@ class CostGradient:
     ``collision_cost`` over ``COLLISION_RAMP_M``, so a colliding sample is pushed out along
     the distance gradient, as the numeric differences push it (their jump of collision_cost
     over a step of a few cm); without it SVGD at a wall lowered the collision-free share.
-    The steps after a contact that are outside again get no ramp: moving them changes nothing.
     """
 
     d_pos: np.ndarray

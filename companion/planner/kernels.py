@@ -83,12 +83,13 @@ def _soft_margin_slope(d, collision_d, margin, weight):
 
 
 @njit(cache=True, inline="always")
-def _crash_cost(hit, d, t, T, collision_d, collision_cost):
-    """cost.collision_cost, added once at the first contact: collision_cost for it and each
-    of the T - t - 1 steps after it. hit: contact at an earlier step; returns (hit, cost)."""
-    if hit or d > collision_d:
-        return hit, 0.0
-    return True, collision_cost * (T - t)
+def _obstacle_term(d, w_d, min_d, collision_d, collision_cost, soft_margin, soft_weight):
+    """One step of TrajectoryCost.obstacle_part: w_d / max(d, min_d) + collision + soft
+    margin."""
+    s = w_d / max(d, min_d) + _soft_margin(d, collision_d, soft_margin, soft_weight)
+    if d <= collision_d:
+        s += collision_cost
+    return s
 
 
 @njit(cache=True, inline="always")
@@ -196,7 +197,6 @@ def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef,
     m = 0
     for k in range(K):
         acc = 0.0
-        hit = False
         for t0 in range(0, T, CHUNK_STEPS):
             t1 = min(t0 + CHUNK_STEPS, T)
             if not field:
@@ -210,8 +210,7 @@ def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef,
                 else:
                     dk = _nearest_cylinder(n0, e0, cylinders, cand, m)
                 d[k, t] = dk
-                hit, crash = _crash_cost(hit, dk, t, T, col_d, col_c)
-                acc += w_d / max(dk, min_d) + crash + _soft_margin(dk, col_d, soft_m, soft_w)
+                acc += _obstacle_term(dk, w_d, min_d, col_d, col_c, soft_m, soft_w)
                 if geo:
                     g = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on, g_oe, g_inv,
                                   g_res, n0, e0)[0]
@@ -362,13 +361,8 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
     m_c = 0
     out = np.zeros((K, M, 2))
     acc = np.zeros((M, 2))
-    hit_n = np.zeros(M, dtype=np.bool_)  # the moved sample has touched an obstacle
-    hit_e = np.zeros(M, dtype=np.bool_)
     for k in range(K):
         acc[:] = 0.0
-        hit = False
-        hit_n[:] = False
-        hit_e[:] = False
         for t0 in range(0, T, CHUNK_STEPS):
             t1 = min(t0 + CHUNK_STEPS, T)
             if not field:
@@ -383,8 +377,7 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                     d = _nearest_cylinder(n0, e0, cylinders, cand, m_c)
                     fn = fe = sn = se = 0.0
                     inside = False
-                hit, crash = _crash_cost(hit, d, t, T, col_d, col_c)
-                base = w_d / max(d, min_d) + crash + _soft_margin(d, col_d, soft_m, soft_w)
+                base = _obstacle_term(d, w_d, min_d, col_d, col_c, soft_m, soft_w)
                 g = gfn = gfe = gsn = gse = 0.0
                 g_inside = False
                 if geo:
@@ -402,8 +395,7 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                     else:
                         d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
                                        f_res, n0 + move, e0)[0]
-                    hit_n[m], crash = _crash_cost(hit_n[m], d1, t, T, col_d, col_c)
-                    s_n = w_d / max(d1, min_d) + crash + _soft_margin(d1, col_d, soft_m, soft_w)
+                    s_n = _obstacle_term(d1, w_d, min_d, col_d, col_c, soft_m, soft_w)
                     # east
                     if not field:
                         d1 = _nearest_cylinder(n0, e0 + move, cylinders, cand, m_c)
@@ -412,8 +404,7 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                     else:
                         d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
                                        f_res, n0, e0 + move)[0]
-                    hit_e[m], crash = _crash_cost(hit_e[m], d1, t, T, col_d, col_c)
-                    s_e = w_d / max(d1, min_d) + crash + _soft_margin(d1, col_d, soft_m, soft_w)
+                    s_e = _obstacle_term(d1, w_d, min_d, col_d, col_c, soft_m, soft_w)
                     if geo:
                         if g_inside and 0.0 < gfn + move * g_inv < 1.0:
                             g1 = g + move * gsn

@@ -122,13 +122,12 @@ class CostParams:
     """Weights of the paper's cost sum_t [dx'Q dx + 0.5 u'R u + w_d / d + C(u)] plus collision.
 
     Q and R are diagonal (north, east, down). ``C(u) = 1 + w_v (|u| - u_max)`` when
-    ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision:
-    it and every later step add ``collision_cost`` (far above any detour: a 20 m detour costs
-    ~1e4), so an early crash costs more than a late one and a quick one no less than a slow
-    one. Within ``soft_margin_m`` beyond that distance a step costs up to
-    ``soft_margin_weight``, falling quadratically to 0 at its outer edge: a margin the planner
-    keeps where there is room and gives up in a gap too narrow for it (off by default; the
-    narrow-gap profile in docs/results.md). ``w_d / d`` uses
+    ``|u| > u_max``. A step with ``d <= vehicle_radius_m + safety_margin_m`` is a collision and
+    adds ``collision_cost`` (far above any detour: a 20 m detour costs ~1e4). Within
+    ``soft_margin_m`` beyond that distance a step costs up to ``soft_margin_weight``, falling
+    quadratically to 0 at its outer edge: a margin the planner keeps where there is room and
+    gives up in a gap too narrow for it (off by default; the narrow-gap profiles in
+    docs/results.md). ``w_d / d`` uses
     ``max(d, min_distance_m)`` so it stays finite.
 
     ``goal_metric``: ``euclidean`` is the paper's dx'Q dx; ``geodesic`` (beyond the paper, the
@@ -157,7 +156,7 @@ class CostParams:
     speed_weight_s_m: float = 100.0  # w_v
     vehicle_radius_m: float = 0.3
     safety_margin_m: float = 0.2
-    collision_cost: float = 1.0e5  # per step from the first collision on
+    collision_cost: float = 1.0e5  # per colliding step
     soft_margin_m: float = 0.0  # beyond the collision distance: the soft margin's width
     soft_margin_weight: float = 0.0  # its cost per step at the collision distance
     min_distance_m: float = 0.05

@@ -71,13 +71,12 @@ def test_the_hard_clamp_follows_the_methods_limits(seed):
     # without limits the supervisor's default 2 m/s clamp lets it fly faster.
     planner = {"kind": "scp_svgd", "mppi": {"num_samples": 20}, "cost": {"speed_max_m_s": 3.0}}
 
-    def top_speed(r):  # fastest 0.1 s of the track (the fitted vehicle overshoots a setpoint
-        # by up to ~35 %: 1.08 m/s at 0.8 with seed 2 on this tree, 12345 after the crash cost)
+    def top_speed(r):  # fastest 0.1 s of the track (the vehicle overshoots a setpoint a little)
         return float(np.max(np.linalg.norm(np.diff(r.path_ne_m, axis=0), axis=1))) / 0.1
 
     slow = run_episode(TINY, Method("slow", "slow", planner, limits={"speed_max_m_s": 0.8}),
                        trial=0, seed=seed)
     fast = run_episode(TINY, Method("fast", "fast", planner), trial=0, seed=seed)
     assert slow.success and fast.success
-    assert slow.avg_speed_m_s <= 0.8 and top_speed(slow) <= 0.8 * 1.4
+    assert slow.avg_speed_m_s <= 0.8 and top_speed(slow) <= 0.8 * 1.3
     assert top_speed(fast) > 1.5 and fast.flight_time_s < slow.flight_time_s

@@ -137,8 +137,8 @@ def test_planner_gradients_with_geodesic_goal(rng):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_geodesic_plan_rounds_a_wall_the_straight_line_term_stops_at(seed):
-    """An 8 m wall across the way: after ten warm-started steps the geodesic plan ends at a
-    wall end (beyond north 4, |east| > 4), the paper's term in front of the wall."""
+    """An 8 m wall across the way: after ten warm-started steps the geodesic plan passes a
+    wall end (beyond north 5, |east| > 4), the paper's term ends in front of the wall."""
     wall = _wall(5.0, -4.0, 4.0)
     goal = np.array([10.0, 0.0, -2.0])
     state = PlannerState(np.array([0.0, 0.0, -2.0]), np.zeros(3))
@@ -152,7 +152,7 @@ def test_geodesic_plan_rounds_a_wall_the_straight_line_term_stops_at(seed):
             result = planner.plan(state, goal, wall)
         ends[metric] = result.path_ned_m
     north, east = ends["geodesic"][-1, 0], ends["geodesic"][-1, 1]
-    assert north > 4.0 and abs(east) > 4.0
+    assert north > 5.0 and abs(east) > 4.0
     assert ends["euclidean"][:, 0].max() < 4.5
 
 
