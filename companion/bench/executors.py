@@ -43,8 +43,8 @@ def run_all(fn: Callable[[Any], Any], jobs: Sequence[Any], *, executor: str = "p
             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
     """``[fn(job) for job in jobs]`` on the chosen executor, in job order.
 
-    ``workers``: processes of the pool (1: in this process), or the CPUs of the local Ray
-    cluster started when Ray is not initialised yet and no ``address`` is given; ``address``:
+    ``workers``: processes of the pool (1: in this process), or the CPUs of the new local Ray
+    instance started when Ray is not initialised yet and no ``address`` is given; ``address``:
     an existing Ray cluster (``ray.init(address=...)``, e.g. ``auto`` or ``ray://host:10001``).
     ``cost``: heavier jobs are submitted first so a run does not end on a long straggler.
     """
@@ -95,7 +95,8 @@ def _run_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], wo
     started = not ray.is_initialized()
     if started:
         try:
-            ray.init(address=address, num_cpus=None if address else workers,
+            # "local": a new instance, even when a `ray start` cluster runs on this machine
+            ray.init(address=address or "local", num_cpus=None if address else workers,
                      include_dashboard=False, log_to_driver=False,
                      runtime_env={"env_vars": dict.fromkeys(THREAD_ENV, "1")})
         except (ConnectionError, RuntimeError, ValueError) as exc:

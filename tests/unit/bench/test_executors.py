@@ -101,7 +101,7 @@ def test_same_seed_same_flights_on_a_local_two_cpu_ray_cluster(tmp_path):
     # 4 s of sim time each (a timeout when not there): every code path, a few seconds of CPU
     jobs = table.build_jobs(worlds, methods, 2, 3, EpisodeParams(timeout_s=4.0))
     pool = table.run_jobs(jobs, 2)
-    ray.init(num_cpus=2, include_dashboard=False,
+    ray.init(address="local", num_cpus=2, include_dashboard=False,
              runtime_env={"env_vars": dict.fromkeys(executors.THREAD_ENV, "1")})
     try:
         streamed = []
