@@ -61,11 +61,14 @@ class SitlFlight:
         return err.read_text()[-3000:] if err.is_file() else ""
 
 
-def mission(tmp: Path, guid_timeout_s: float | None) -> Path:
-    """configs/sim.yaml, with the ArduPilot GUID_TIMEOUT the firmware was given."""
+def mission(tmp: Path, guid_timeout_s: float | None, cost: dict | None = None) -> Path:
+    """configs/sim.yaml, with the ArduPilot GUID_TIMEOUT the firmware was given and ``cost``
+    (planner.cost keys) over the planner's defaults."""
     data = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
     if guid_timeout_s is not None:
         data["autopilot"] = {"ardupilot_guid_timeout_s": guid_timeout_s}
+    if cost:
+        data.setdefault("planner", {}).setdefault("cost", {}).update(cost)
     path = tmp / "mission.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -82,9 +85,10 @@ def start_firmware(kind: str, tmp: Path, guid_timeout_s: float | None = None,
 
 
 def _daemon_argv(tmp: Path, world: str, port: int, guid_timeout_s: float | None,
-                 timeout_s: float) -> list[str]:
+                 timeout_s: float, cost: dict | None = None) -> list[str]:
     goal = load_world(world).goal
-    return [str(BIN / "scp-companion"), "run", "--config", str(mission(tmp, guid_timeout_s)),
+    return [str(BIN / "scp-companion"), "run", "--config",
+            str(mission(tmp, guid_timeout_s, cost)),
             "--connect", f"udpin:127.0.0.1:{port}",
             "--goal", f"{goal[0]:g},{goal[1]:g},{goal[2]:g}", "--log-dir", str(tmp / "logs"),
             "--summary-json", str(tmp / "summary.json"), "--timeout-s", str(timeout_s)]
@@ -108,8 +112,9 @@ def _wait(daemon: subprocess.Popen, timeout_s: float) -> int:
 
 
 def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
-        timeout_s: float = 240.0) -> SitlFlight:
-    """One flight on the firmware, from its boot to the daemon's exit."""
+        timeout_s: float = 240.0, cost: dict | None = None) -> SitlFlight:
+    """One flight on the firmware, from its boot to the daemon's exit (``world``: a preset's
+    name or a world file; ``cost``: planner.cost keys for the daemon's mission)."""
     procs: list[subprocess.Popen] = []
     logs = []
     firmware = start_firmware(kind, tmp, guid_timeout_s)
@@ -122,7 +127,8 @@ def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
              "--record", str(tmp / "record.json"), "--log-level", "WARNING"],
             cwd=REPO, stdout=logs[-1], stderr=subprocess.STDOUT))
         logs.append((tmp / "companion.err").open("w"))
-        daemon = firmware.popen(_daemon_argv(tmp, world, daemon_port, guid_timeout_s, timeout_s),
+        daemon = firmware.popen(_daemon_argv(tmp, world, daemon_port, guid_timeout_s, timeout_s,
+                                             cost),
                                 cwd=REPO, stdout=subprocess.DEVNULL, stderr=logs[-1])
         procs.append(daemon)
         rc = _wait(daemon, timeout_s)

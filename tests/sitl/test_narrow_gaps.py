@@ -1,0 +1,44 @@
+"""Issue 10 on real firmware: the narrow-gap profile (configs/bench/methods_gaps.yaml) flies
+the daemon through plantation rows whose only ways through are 1.5 m gaps, on PX4 SITL and
+ArduCopter SITL via ``scp-sim proxy``. The defaults' 0.6 m collision distance leaves a 1.5 m
+gap 0.15 m either side of its centre line and stops there (0/12 on the bench); the profile
+trades clearance for it, so the floor here is 0.1 m, not the preset flights' 0.2 m.
+About 45 s (PX4) and 80 s (ArduCopter) of wall time each."""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sim_bridge.physics.forest import lattice_forest
+from sim_bridge.physics.world import save_world
+from tests.sitl.harness import fly
+from tests.sitl.run_all import RESULTS_ENV
+
+REPO = Path(__file__).resolve().parents[2]
+MIN_CLEARANCE_M = 0.1  # body to trunk, by the ground truth
+
+
+def narrow_gap_profile() -> dict:
+    """planner.cost of the soft-margin profile, as the bench's methods file has it."""
+    methods = yaml.safe_load((REPO / "configs" / "bench" / "methods_gaps.yaml").read_text())
+    return methods["safety005_wd4_soft100"]["planner"]["cost"]
+
+
+@pytest.mark.parametrize("kind", ["px4", "arducopter"])
+def test_narrow_gap_profile_crosses_plantation_rows(tmp_path, kind):
+    world = tmp_path / "lattice_g1.5_s1.yaml"
+    save_world(lattice_forest(1, gap_m=1.5), world)
+    f = fly(kind, str(world), tmp_path, guid_timeout_s=1.0 if kind == "arducopter" else None,
+            cost=narrow_gap_profile())
+    row = f.row() | {"world": "lattice_g1.5_s1 (narrow-gap profile)",
+                     "guid_timeout_s": 1.0 if kind == "arducopter" else None}
+    print("SITL_FLIGHT " + json.dumps(row))
+    if os.environ.get(RESULTS_ENV):
+        with Path(os.environ[RESULTS_ENV]).open("a") as out:
+            out.write(json.dumps(row) + "\n")
+    assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
+    assert f.ground_truth["collisions"] == 0, row
+    assert f.ground_truth["min_clearance_m"] >= MIN_CLEARANCE_M, row
