@@ -331,52 +331,29 @@ def analytic_gradient(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, 
 
 
 @njit(cache=True, nogil=True)
-def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef, g_grid,
-                q_h):
-    """Change of the distance terms (and, with a geodesic grid, of Q_h sum_t geo^2) when
-    every state of sample k moves by hG[m] north (axis 0) or east (axis 1): (K, M, 2).
-
-    north, east (K, T): predicted states pos[:, 1:]; hG (M, T); fcoef (nx*ny, 4) float32,
-    f_shape (nx, ny), f_grid (origin_n, origin_e, inv_res, res), or an empty fcoef and the
-    exact ``cylinders`` (N, 3) as ``batch_costs``; cost_terms as ``batch_costs``; gcoef
-    (n*n, 4) with g_grid (n, origin_n, origin_e, inv_res, res), or an empty gcoef for no
-    geodesic term. On the field, a move that stays inside its cell changes a bilinear value
-    by move x slope (exactly, up to rounding); one that leaves it is looked up.
-    """
+def _fd_ne_cylinders(north, east, hG, cylinders, cost_terms, gcoef, g_grid, q_h):
+    """fd_ne_costs on exact cylinders: one scalar pass, every move looked up (among the
+    cylinders that can be nearest to a chunk of states and their moves)."""
     K, T = north.shape
     M = hG.shape[0]
-    ny = f_shape[1]
-    f_ti, f_tj = f_shape[0] - 1.0, f_shape[1] - 1.0
-    f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
-    f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
     w_d, min_d, col_d, col_c = cost_terms[0], cost_terms[1], cost_terms[2], cost_terms[3]
     soft_m, soft_w = cost_terms[4], cost_terms[5]
     geo = gcoef.shape[0] > 0
     gn_ = int(g_grid[0]) if geo else 2
     g_top = gn_ - 1.0
     g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
-    field = fcoef.shape[0] > 0
     reach = np.abs(hG).max() if hG.size else 0.0  # the farthest any move goes
     cand = np.empty(cylinders.shape[0], dtype=np.int64)
-    m_c = 0
     out = np.zeros((K, M, 2))
     acc = np.zeros((M, 2))
     for k in range(K):
         acc[:] = 0.0
         for t0 in range(0, T, CHUNK_STEPS):
             t1 = min(t0 + CHUNK_STEPS, T)
-            if not field:
-                m_c = _cylinder_candidates(north[k, t0:t1], east[k, t0:t1], cylinders, cand,
-                                           reach)
+            m_c = _cylinder_candidates(north[k, t0:t1], east[k, t0:t1], cylinders, cand, reach)
             for t in range(t0, t1):
                 n0, e0 = north[k, t], east[k, t]
-                if field:
-                    d, fn, fe, sn, se, inside = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj,
-                                                          f_on, f_oe, f_inv, f_res, n0, e0)
-                else:
-                    d = _nearest_cylinder(n0, e0, cylinders, cand, m_c)
-                    fn = fe = sn = se = 0.0
-                    inside = False
+                d = _nearest_cylinder(n0, e0, cylinders, cand, m_c)
                 base = _obstacle_term(d, w_d, min_d, col_d, col_c, soft_m, soft_w)
                 g = gfn = gfe = gsn = gse = 0.0
                 g_inside = False
@@ -387,23 +364,9 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                     base += q_h * g * g
                 for m in range(M):
                     move = hG[m, t]
-                    # north
-                    if not field:
-                        d1 = _nearest_cylinder(n0 + move, e0, cylinders, cand, m_c)
-                    elif inside and 0.0 < fn + move * f_inv < 1.0:
-                        d1 = d + move * sn
-                    else:
-                        d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
-                                       f_res, n0 + move, e0)[0]
+                    d1 = _nearest_cylinder(n0 + move, e0, cylinders, cand, m_c)
                     s_n = _obstacle_term(d1, w_d, min_d, col_d, col_c, soft_m, soft_w)
-                    # east
-                    if not field:
-                        d1 = _nearest_cylinder(n0, e0 + move, cylinders, cand, m_c)
-                    elif inside and 0.0 < fe + move * f_inv < 1.0:
-                        d1 = d + move * se
-                    else:
-                        d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
-                                       f_res, n0, e0 + move)[0]
+                    d1 = _nearest_cylinder(n0, e0 + move, cylinders, cand, m_c)
                     s_e = _obstacle_term(d1, w_d, min_d, col_d, col_c, soft_m, soft_w)
                     if geo:
                         if g_inside and 0.0 < gfn + move * g_inv < 1.0:
@@ -421,6 +384,111 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
                     acc[m, 0] += s_n - base
                     acc[m, 1] += s_e - base
         out[k] = acc
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef, g_grid,
+                q_h):
+    """Change of the distance terms (and, with a geodesic grid, of Q_h sum_t geo^2) when
+    every state of sample k moves by hG[m] north (axis 0) or east (axis 1): (K, M, 2).
+
+    north, east (K, T): predicted states pos[:, 1:]; hG (M, T); fcoef (nx*ny, 4) float32,
+    f_shape (nx, ny), f_grid (origin_n, origin_e, inv_res, res), or an empty fcoef and the
+    exact ``cylinders`` (N, 3) as ``batch_costs``; cost_terms as ``batch_costs``; gcoef
+    (n*n, 4) with g_grid (n, origin_n, origin_e, inv_res, res), or an empty gcoef for no
+    geodesic term. On the field, a move that stays inside its cell changes a bilinear value
+    by move x slope (exactly, up to rounding); one that leaves it is looked up.
+
+    Per sample: the lookups at the states first; then every move's change as if it stayed in
+    its cells, in a branch-free loop over t that the compiler vectorises (error_model
+    "numpy": no zero-division check in it; min_d > 0 and soft_margin > 0 where it divides);
+    then the moves that leave a cell recomputed with lookups;
+    then the sums over t in order, so the result is that of one scalar pass bit for bit.
+    """
+    if fcoef.shape[0] == 0:
+        return _fd_ne_cylinders(north, east, hG, cylinders, cost_terms, gcoef, g_grid, q_h)
+    K, T = north.shape
+    M = hG.shape[0]
+    ny = f_shape[1]
+    f_ti, f_tj = f_shape[0] - 1.0, f_shape[1] - 1.0
+    f_li, f_lj = f_shape[0] - 1, f_shape[1] - 1
+    f_on, f_oe, f_inv, f_res = f_grid[0], f_grid[1], f_grid[2], f_grid[3]
+    w_d, min_d, col_d, col_c = cost_terms[0], cost_terms[1], cost_terms[2], cost_terms[3]
+    soft_m, soft_w = cost_terms[4], cost_terms[5]
+    soft_top = col_d + soft_m
+    geo = gcoef.shape[0] > 0
+    gn_ = int(g_grid[0]) if geo else 2
+    g_top = gn_ - 1.0
+    g_on, g_oe, g_inv, g_res = g_grid[1], g_grid[2], g_grid[3], g_grid[4]
+    # per state t: [d, d's slope north, east, geo, geo's slope north, east, base cost] and
+    # the cell fractions (-inf where no move may stay: outside the grid)
+    val = np.zeros((7, T))
+    frac = np.full((4, T), -np.inf)  # field north, east; geodesic north, east
+    term = np.empty((M, 2, T))  # the change per move
+    stays = np.empty((M, 2, T), dtype=np.bool_)
+    out = np.zeros((K, M, 2))
+    for k in range(K):
+        for t in range(T):
+            n0, e0 = north[k, t], east[k, t]
+            d, fn, fe, sn, se, inside = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on,
+                                                  f_oe, f_inv, f_res, n0, e0)
+            val[0, t], val[1, t], val[2, t] = d, sn, se
+            frac[0, t], frac[1, t] = (fn, fe) if inside else (-np.inf, -np.inf)
+            base = _obstacle_term(d, w_d, min_d, col_d, col_c, soft_m, soft_w)
+            if geo:
+                g, gfn, gfe, gsn, gse, g_inside = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2,
+                                                            gn_ - 2, g_on, g_oe, g_inv, g_res,
+                                                            n0, e0)
+                base += q_h * g * g
+                val[3, t], val[4, t], val[5, t] = g, gsn, gse
+                frac[2, t], frac[3, t] = (gfn, gfe) if g_inside else (-np.inf, -np.inf)
+            val[6, t] = base
+        for m in range(M):
+            for a in range(2):
+                for t in range(T):  # branch-free: _obstacle_term's arithmetic as selects
+                    move = hG[m, t]
+                    x = frac[a, t] + move * f_inv
+                    d1 = val[0, t] + move * val[1 + a, t]
+                    s = w_d / max(d1, min_d)
+                    if soft_m > 0.0:
+                        depth = min((soft_top - d1) / soft_m, 1.0)
+                        s += soft_w * depth * depth if d1 < soft_top else 0.0
+                    s += col_c if d1 <= col_d else 0.0
+                    stay = (x > 0.0) & (x < 1.0)
+                    if geo:
+                        y = frac[2 + a, t] + move * g_inv
+                        g1 = val[3, t] + move * val[4 + a, t]
+                        s += q_h * g1 * g1
+                        stay &= (y > 0.0) & (y < 1.0)
+                    term[m, a, t] = s - val[6, t]
+                    stays[m, a, t] = stay
+        for m in range(M):
+            for a in range(2):
+                for t in range(T):
+                    if stays[m, a, t]:
+                        continue
+                    move = hG[m, t]
+                    n1 = north[k, t] + (move if a == 0 else 0.0)
+                    e1 = east[k, t] + (move if a == 1 else 0.0)
+                    if 0.0 < frac[a, t] + move * f_inv < 1.0:
+                        d1 = val[0, t] + move * val[1 + a, t]
+                    else:
+                        d1 = _bilinear(fcoef, ny, f_ti, f_tj, f_li, f_lj, f_on, f_oe, f_inv,
+                                       f_res, n1, e1)[0]
+                    s = _obstacle_term(d1, w_d, min_d, col_d, col_c, soft_m, soft_w)
+                    if geo:
+                        if 0.0 < frac[2 + a, t] + move * g_inv < 1.0:
+                            g1 = val[3, t] + move * val[4 + a, t]
+                        else:
+                            g1 = _bilinear(gcoef, gn_, g_top, g_top, gn_ - 2, gn_ - 2, g_on,
+                                           g_oe, g_inv, g_res, n1, e1)[0]
+                        s += q_h * g1 * g1
+                    term[m, a, t] = s - val[6, t]
+        for t in range(T):  # the sums in t order, as one scalar pass adds them
+            for m in range(M):
+                out[k, m, 0] += term[m, 0, t]
+                out[k, m, 1] += term[m, 1, t]
     return out
 
 
