@@ -125,13 +125,6 @@ def _cylinder_candidates(north, east, cylinders, cand, margin=0.0):
 
 
 @njit(cache=True, inline="always")
-def _speed_term_sq(speed2, below2, speed_max, w_v):
-    """_speed_term from |u|^2, skipping the square root where |u|^2 < below2 (the term is 0
-    there: below2 sits safely under u_max^2, so results are those of _speed_term)."""
-    return 0.0 if speed2 < below2 else _speed_term(math.sqrt(speed2), speed_max, w_v)
-
-
-@njit(cache=True, inline="always")
 def _nearest_cylinder(north, east, cylinders, cand, m):
     """Surface distance (m, negative inside) to the nearest of cylinders[cand[:m]] (N, 3)
     [north, east, radius], as CylinderDistance; FAR_DISTANCE_M when there are none."""
@@ -492,40 +485,50 @@ def fd_ne_costs(north, east, hG, fcoef, f_shape, f_grid, cylinders, cost_terms, 
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def fd_state_costs(pos, ctrl, hG, hB, goal, goal_q, r, speed_max, w_v):
     """Change of the goal's quadratic part sum_t sum_j goal_q_j (x_tj - goal_j)^2, the control
     term and the speed term sum_t C(u_t) when control point m moves by h along axis j, i.e.
     every x_t by hG[m, t] e_j and every u_t by hB[m, t] e_j: (K, M, 3). pos (K, T+1, 3) m,
     ctrl (K, T, 3) m/s, hG, hB (M, T); goal_q: the goal weights the lookups do not cover
-    (q, or only its down part with the geodesic goal); r: the control weights."""
+    (q, or only its down part with the geodesic goal); r: the control weights.
+
+    Per sample: every move's change in a branch-free loop over t (vectorised; the speed term
+    as a select: _speed_term's value), then the sums in t order, as one scalar pass adds
+    them."""
     K, T, _ = ctrl.shape
     M = hB.shape[0]
-    below2 = (speed_max * (1.0 - 1e-12)) ** 2  # |u|^2 under this: surely no speed term
+    half_r = 0.5 * r
+    err = np.empty((3, T))  # x_t - goal per axis
+    u = np.empty((3, T))
+    sq = np.empty(T)  # |u_t|^2
+    base = np.empty(T)
+    term = np.empty((M, 3, T))
     out = np.zeros((K, M, 3))
-    acc = np.zeros((M, 3))
     for k in range(K):
-        acc[:] = 0.0
         for t in range(T):
-            u0, u1, u2 = ctrl[k, t, 0], ctrl[k, t, 1], ctrl[k, t, 2]
-            e0, e1, e2 = (pos[k, t + 1, 0] - goal[0], pos[k, t + 1, 1] - goal[1],
-                          pos[k, t + 1, 2] - goal[2])
-            sq = u0 * u0 + u1 * u1 + u2 * u2
-            base = _speed_term_sq(sq, below2, speed_max, w_v)
+            for j in range(3):
+                err[j, t] = pos[k, t + 1, j] - goal[j]
+                u[j, t] = ctrl[k, t, j]
+            sq[t] = u[0, t] * u[0, t] + u[1, t] * u[1, t] + u[2, t] * u[2, t]
+            base[t] = _speed_term(math.sqrt(sq[t]), speed_max, w_v)
+        for m in range(M):
+            for j in range(3):
+                q_j, r_j = goal_q[j], half_r[j]
+                for t in range(T):
+                    g = hG[m, t]
+                    b = hB[m, t]
+                    # (e + g)^2 - e^2 = g (2 e + g); |u + b e_j|^2 = |u|^2 + b (2 u_j + b)
+                    speed = math.sqrt(sq[t] + b * (2.0 * u[j, t] + b))
+                    term[m, j, t] = (q_j * g * (2.0 * err[j, t] + g)
+                                     + r_j * b * (2.0 * u[j, t] + b)
+                                     + (1.0 + w_v * (speed - speed_max) if speed > speed_max
+                                        else 0.0)
+                                     - base[t])
+        for t in range(T):
             for m in range(M):
-                g = hG[m, t]
-                b = hB[m, t]
-                # (e + g)^2 - e^2 = g (2 e + g); |u + b e_j|^2 = |u|^2 + b (2 u_j + b)
-                acc[m, 0] += (goal_q[0] * g * (2.0 * e0 + g) + 0.5 * r[0] * b * (2.0 * u0 + b)
-                              + _speed_term_sq(sq + b * (2.0 * u0 + b), below2, speed_max, w_v)
-                              - base)
-                acc[m, 1] += (goal_q[1] * g * (2.0 * e1 + g) + 0.5 * r[1] * b * (2.0 * u1 + b)
-                              + _speed_term_sq(sq + b * (2.0 * u1 + b), below2, speed_max, w_v)
-                              - base)
-                acc[m, 2] += (goal_q[2] * g * (2.0 * e2 + g) + 0.5 * r[2] * b * (2.0 * u2 + b)
-                              + _speed_term_sq(sq + b * (2.0 * u2 + b), below2, speed_max, w_v)
-                              - base)
-        out[k] = acc
+                for j in range(3):
+                    out[k, m, j] += term[m, j, t]
     return out
 
 
