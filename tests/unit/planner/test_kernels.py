@@ -66,6 +66,30 @@ def test_fused_numeric_gradient_matches_numpy(rng, geodesic):
     np.testing.assert_allclose(fused, generic, rtol=1e-9, atol=1e-7)
 
 
+@pytest.mark.parametrize("geodesic", [True, False])
+def test_fused_numeric_gradient_with_soft_margin_and_long_moves_matches_numpy(rng, geodesic):
+    """The field path's vectorised in-cell pass with the soft margin on, and moves of both
+    signs up to 3 field cells, so that many leave their cell (the looked-up pass)."""
+    field = _forest_field(rng)
+    config = PlannerConfig().with_changes(cost={"soft_margin_m": 0.5, "soft_margin_weight": 3.0})
+    planner = make_planner(config, np.random.default_rng(0))
+    geo = (GeodesicGoal.build(field, GOAL_NED_M, np.zeros(2), planner._cost.q, 0.5, 15.0,
+                              0.25, 4.0, 0.5) if geodesic else None)
+    K, T, M = 40, 150, 4
+    pos = np.zeros((K, T + 1, 3))
+    pos[:, 1:, :2] = rng.uniform([-20.0, -20.0], [20.0, 20.0], size=(K, T, 2))
+    hG = 0.3 * rng.uniform(-1.0, 1.0, size=(M, T))
+    d = planner._cost.distances(pos, field)
+    p = planner.cost_params
+    assert ((d > p.collision_distance_m) & (d < p.collision_distance_m + 0.5)).any()
+    ctx = StepContext(np.zeros((T + 1, 3)), GOAL_NED_M, field, geo)
+    fused = planner._moved_ne_costs(ctx, pos, hG, d)
+    generic = planner._moved_ne_costs(
+        StepContext(np.zeros((T + 1, 3)), GOAL_NED_M, Generic(field), geo), pos, hG, d)
+    assert np.abs(generic).max() > 1.0
+    np.testing.assert_allclose(fused, generic, rtol=1e-9, atol=1e-7)
+
+
 @pytest.mark.parametrize("count", [0, 40])
 def test_fused_numeric_gradient_on_cylinders_matches_numpy(rng, count):
     cylinders = CylinderDistance(np.column_stack([rng.uniform(-15.0, 15.0, size=(count, 2)),
