@@ -15,6 +15,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import ClassVar, Protocol
 
+import numpy as np
+
 from companion.autopilot.commands import CommandTracker, PendingCommand
 from companion.autopilot.params import AutopilotParams
 from companion.errors import AutopilotRejected
@@ -71,6 +73,7 @@ class Autopilot(ABC):
         self.health: ev.Health | None = None
         self.ekf: ev.EkfStatus | None = None
         self.home: ev.HomePosition | None = None
+        self.position_ned_m: np.ndarray | None = None  # (3,) the latest odometry's, NED m
         self.landed_state: str = "undefined"
 
     # ------------------------------------------------------------------ state
@@ -86,6 +89,8 @@ class Autopilot(ABC):
             self.ekf = event
         elif isinstance(event, ev.HomePosition):
             self.home = event
+        elif isinstance(event, ev.Odometry):
+            self.position_ned_m = event.pos_ned_m
         elif isinstance(event, ev.LandedStateChanged):
             self.landed_state = event.landed_state
 

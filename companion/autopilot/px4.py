@@ -39,8 +39,11 @@ class Px4Autopilot(Autopilot):
         return self._set_mode(self._base_mode(), PX4_MAIN_AUTO, PX4_SUB_LAND, "land")
 
     def request_takeoff(self, alt_m: float) -> PendingCommand:
-        """MAV_CMD_NAV_TAKEOFF; PX4 reads param7 as altitude AMSL, so home altitude is added
-        (NaN, i.e. PX4's MIS_TAKEOFF_ALT, while HOME_POSITION is unknown)."""
+        """MAV_CMD_NAV_TAKEOFF; PX4 reads param7 as altitude AMSL: alt_m above the ground the
+        vehicle stands on now, which is where PX4 puts home when it arms (NaN, i.e. PX4's
+        MIS_TAKEOFF_ALT, while HOME_POSITION is unknown). Adding alt_m to the HOME_POSITION
+        we hold instead took PX4 SITL 0.4 m short when its estimate had drifted between the
+        first home and arming: 1.09 m of 1.5, and takeoff_timeout."""
         if not math.isfinite(alt_m) or alt_m <= 0.0:
             raise ValueError(f"alt_m must be a positive number, got {alt_m}")
         if self.home is None:
@@ -48,7 +51,9 @@ class Px4Autopilot(Autopilot):
                         alt_m)
             alt_amsl_m = math.nan
         else:
-            alt_amsl_m = self.home.alt_amsl_m + alt_m
+            ground_m = 0.0 if self.position_ned_m is None else (
+                self.home.pos_ned_m[2] - self.position_ned_m[2])  # height above that home
+            alt_amsl_m = self.home.alt_amsl_m + ground_m + alt_m
         return self.commands.submit(
             mavlink.MAV_CMD_NAV_TAKEOFF,
             (math.nan, 0.0, 0.0, math.nan, math.nan, math.nan, alt_amsl_m),

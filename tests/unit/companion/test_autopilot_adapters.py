@@ -107,6 +107,16 @@ def test_px4_takeoff_altitude_is_amsl(clock):
         ap.request_takeoff(math.nan)
 
 
+def test_px4_takeoff_is_above_the_ground_the_vehicle_stands_on(clock):
+    # PX4 SITL: the estimate drifted 0.43 m up between the first HOME_POSITION and arming,
+    # where PX4 moves home to the vehicle; 1.5 m above the old home ended 1.09 m above the new
+    link, ap = setup("px4", clock)
+    ap.observe(ev.HomePosition(0.0, 488.0, np.zeros(3)))
+    ap.observe(ev.Odometry(0.0, np.array([0.1, 0.0, -0.43]), np.zeros(3), 0.0, "odometry"))
+    ap.request_takeoff(1.5)
+    assert link.commands()[-1].fields["params"][6] == pytest.approx(488.0 + 0.43 + 1.5)
+
+
 @pytest.mark.parametrize("yaw_rate, mask", [(None, 0x0DC7), (0.2, 0x05C7)])
 def test_velocity_setpoint_masks(clock, yaw_rate, mask):
     for kind in ("px4", "ardupilot"):
