@@ -165,9 +165,9 @@ def batch_costs(pos, ctrl, fcoef, f_shape, f_grid, cylinders, cost_terms, gcoef,
     float32, f_shape, f_grid as ``fd_ne_costs``) or, with an empty fcoef, from ``cylinders``
     (N, 3), exactly, among the few that can be nearest to each CHUNK_STEPS states;
     cost_terms (w_d, min_d, collision_d, collision_cost, soft_margin, soft_weight); with a
-    geodesic grid (gcoef, g_grid
-    as ``fd_ne_costs``) the goal term is Q_h geo^2 + q[2] dz^2, else sum_j q_j dx_j^2;
-    goal (3,), q (3,), r (3,) the diagonals of Q and R; speed_terms (u_max, w_v)."""
+    geodesic grid (gcoef, g_grid as ``fd_ne_costs``) the goal term is Q_h geo^2 + q[2] dz^2,
+    else sum_j q_j dx_j^2; goal (3,), q (3,), r (3,) the diagonals of Q and R; speed_terms
+    (u_max, w_v)."""
     K, T = ctrl.shape[0], ctrl.shape[1]
     field = fcoef.shape[0] > 0
     ny = f_shape[1]

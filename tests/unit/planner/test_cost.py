@@ -40,6 +40,18 @@ def test_obstacle_and_collision_terms():
     np.testing.assert_allclose(collision_cost(d, 0.5, 1e5), [2e5, 0.0])
 
 
+def _assert_fd_ne_is_a_reevaluation(cost, pos, tree, hG):
+    """fd_ne_costs' change of the distance terms, every state moved by hG[0] north or east,
+    against the numpy terms evaluated again at the moved states."""
+    moved = fd_ne_costs(pos[:, 1:, 0], pos[:, 1:, 1], hG, *cost.kernel_args(tree, None))
+    for axis in (0, 1):
+        shifted = pos.copy()
+        shifted[:, 1:, axis] += hG[0]
+        change = (cost.obstacle_part(cost.distances(shifted, tree))
+                  - cost.obstacle_part(cost.distances(pos, tree)))
+        np.testing.assert_allclose(moved[:, 0, axis], change, rtol=1e-9, atol=1e-6)
+
+
 def test_the_compiled_costs_count_collisions_as_the_numpy_formula_does():
     # a sample that crosses the trunk, one that grazes it, one clear of it: batch_costs (one
     # pass) against the numpy terms, then the numeric differences against a re-evaluation
@@ -55,13 +67,7 @@ def test_the_compiled_costs_count_collisions_as_the_numpy_formula_does():
     np.testing.assert_allclose(fast, cost.from_parts(pos, ctrl, d, goal), rtol=1e-12)
     assert np.count_nonzero(d[:2] <= CostParams().collision_distance_m, axis=1).min() > 0
     hG = np.array([np.linspace(0.0, 0.3, T)])
-    moved = fd_ne_costs(pos[:, 1:, 0], pos[:, 1:, 1], hG, *cost.kernel_args(tree, None))
-    for axis in (0, 1):
-        shifted = pos.copy()
-        shifted[:, 1:, axis] += hG[0]
-        change = (cost.obstacle_part(cost.distances(shifted, tree))
-                  - cost.obstacle_part(cost.distances(pos, tree)))
-        np.testing.assert_allclose(moved[:, 0, axis], change, rtol=1e-9, atol=1e-6)
+    _assert_fd_ne_is_a_reevaluation(cost, pos, tree, hG)
 
 
 def test_collision_costs_more_than_a_long_detour():
@@ -166,13 +172,7 @@ def test_the_compiled_soft_margin_matches_the_numpy_cost_and_gradient():
     assert np.any(d < params.collision_distance_m + params.soft_margin_m)
     np.testing.assert_allclose(fast, cost.from_parts(pos, ctrl, d, goal), rtol=1e-12)
     hG = np.array([np.linspace(0.0, 0.02, T)])
-    moved = fd_ne_costs(pos[:, 1:, 0], pos[:, 1:, 1], hG, *cost.kernel_args(tree, None))
-    for axis in (0, 1):
-        shifted = pos.copy()
-        shifted[:, 1:, axis] += hG[0]
-        change = (cost.obstacle_part(cost.distances(shifted, tree))
-                  - cost.obstacle_part(cost.distances(pos, tree)))
-        np.testing.assert_allclose(moved[:, 0, axis], change, rtol=1e-9, atol=1e-6)
+    _assert_fd_ne_is_a_reevaluation(cost, pos, tree, hG)
     # the gradient's distance part against central differences of the cost
     _, _, grad = cost.gradient(pos, ctrl, goal, tree)
     h = 1e-6
