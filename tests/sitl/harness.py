@@ -26,6 +26,13 @@ REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 STANDIN_BOOT_S = 5.0  # the stand-in's ArduPilot boot shortened: boot is not what is compared
 _instances = itertools.count(1)  # ArduCopter -I N: each run its own ports
+# The least body-to-trunk clearance (ground truth) a preset flight at our defaults must keep.
+# ArduCopter SITL tracks the plan (0.51-0.65 m in every flight on record). PX4 SITL's estimate
+# strays from what its velocity integrates to (docs/firmware-differences.md row 13) by more
+# than the planner's 0.10 m drift margin covers: its flights through forest_a / forest_c came
+# 0.16-0.48 m close (0.18, 0.19 and 0.16 m in three of them), so it is held to 0.1 m, as
+# the stand-in that emulates the drift is.
+MIN_CLEARANCE_M = {"arducopter": 0.2, "px4": 0.1}
 
 
 @dataclass

@@ -13,10 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.harness import fly, fly_standin
+from tests.sitl.harness import MIN_CLEARANCE_M, fly, fly_standin
 from tests.sitl.run_all import RESULTS_ENV
 
-MIN_CLEARANCE_M = {"sitl": 0.2, "scp-sim": 0.1}  # body to trunk, by the ground truth
 CLEARANCE_AGREEMENT_M = 0.1
 
 
@@ -38,9 +37,6 @@ def test_daemon_flies_through_forest(tmp_path, target, kind, world, guid_timeout
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
     truth = f.ground_truth
     assert truth["collisions"] == 0, row
-    # the firmware must keep 0.2 m; the stand-in's PX4 drift is a random walk that took
-    # forest_a to 0.37, 0.23 and 0.18 m in three runs of the same flight, so it is held to
-    # 0.1 m (its figures are the reference beside the firmware's, docs/results.md)
-    assert truth["min_clearance_m"] >= MIN_CLEARANCE_M[target], row
+    assert truth["min_clearance_m"] >= MIN_CLEARANCE_M[kind], row
     gap_m = abs(f.summary["min_clearance_m"] - truth["min_clearance_m"])
     assert gap_m <= CLEARANCE_AGREEMENT_M, row

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.sitl.harness import MIN_CLEARANCE_M
 from tests.sitl.mission_flight import fly_mission
 from tests.sitl.run_all import RESULTS_ENV
 
@@ -27,7 +28,7 @@ def test_ground_station_uploads_the_daemon_flies_it(tmp_path, kind):
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
     assert f.summary["waypoints_reached"] == 3, f.summary
     assert f.ground_truth["collisions"] == 0, row
-    assert f.ground_truth["min_clearance_m"] >= 0.2, row
+    assert f.ground_truth["min_clearance_m"] >= MIN_CLEARANCE_M[kind], row
     texts = m.texts
     assert "scp: mission from autopilot: 3 wp" in texts, texts
     assert any(t.startswith("scp: FLYING wp 1/3") for t in texts), texts

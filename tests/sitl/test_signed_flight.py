@@ -10,6 +10,7 @@ import json
 import os
 from pathlib import Path
 
+from tests.sitl.harness import MIN_CLEARANCE_M
 from tests.sitl.run_all import RESULTS_ENV
 from tests.sitl.signing_flight import fly_signed_arducopter, probe_px4
 
@@ -40,7 +41,8 @@ def test_signed_flight_on_arducopter_and_a_stranger_is_ignored(tmp_path):
     # there (not the firmware's address), nothing of ours dropped by the proxy, none of the
     # firmware's frames refused by the daemon
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
-    assert f.ground_truth["collisions"] == 0 and f.ground_truth["min_clearance_m"] >= 0.2, row
+    assert f.ground_truth["collisions"] == 0, row
+    assert f.ground_truth["min_clearance_m"] >= MIN_CLEARANCE_M["arducopter"], row
     rejected = f.summary["rejected"]
     assert not {k for k in rejected if k.startswith("rejected_signing_")}, rejected
     assert facts["proxy_rejected"] == ["{}"], facts
