@@ -19,9 +19,9 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
+from companion import THREAD_ENV
+
 EXECUTORS = ("process", "ray")
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-              "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
 RAY_MAX_RETRIES = 3
 RAY_MISSING = ("the ray executor needs Ray: pip install 'scp-companion[cluster]' "
                "(or pip install 'ray>=2.9,<3')")
