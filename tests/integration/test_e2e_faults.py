@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import signal
 import subprocess
 import sys
@@ -28,7 +27,6 @@ from tests.integration.test_e2e_flights import (
     Flight,
     Relay,
     check_clean_arrival,
-    mavlink_msgid,
 )
 
 REPO = Path(__file__).resolve().parents[2]
@@ -45,32 +43,16 @@ class TimedRelay(Relay):
         self.dropped = 0
         super().__init__(daemon_port)
 
-    def _run(self) -> None:
-        socks = [self.sim_sock, self.daemon_sock]
-        while not self._stop.is_set():
-            ready, _, _ = select.select(socks, [], [], 0.05)
-            for sock in ready:
-                try:
-                    data, addr = sock.recvfrom(65535)
-                except OSError:
-                    continue
-                now = time.monotonic()
-                if self.blocked(now):
-                    self.dropped += 1
-                    continue
-                mid = mavlink_msgid(data)
-                if sock is self.sim_sock:
-                    self.sim_addr = addr
-                    if mid not in self.drop_to_daemon:
-                        self.daemon_sock.sendto(data, self.daemon_addr)
-                else:
-                    if mid == MSG_SET_POSITION_TARGET_LOCAL_NED:
-                        self.setpoint_s.append(now)
-                    if mid is not None:
-                        self.last_from_daemon_s[mid] = now
-                        self.count_from_daemon[mid] = self.count_from_daemon.get(mid, 0) + 1
-                    if self.sim_addr is not None:
-                        self.sim_sock.sendto(data, self.sim_addr)
+    def _passes(self, now_s: float) -> bool:
+        if self.blocked(now_s):
+            self.dropped += 1
+            return False
+        return True
+
+    def _from_daemon(self, mid: int | None, now_s: float) -> None:
+        if mid == MSG_SET_POSITION_TARGET_LOCAL_NED:
+            self.setpoint_s.append(now_s)
+        super()._from_daemon(mid, now_s)
 
     def gap_max_ms(self, t0_s: float, t1_s: float) -> float:
         """Largest gap between setpoints arriving in [t0_s, t1_s] (the window's edges count)."""

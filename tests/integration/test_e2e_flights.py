@@ -66,18 +66,28 @@ class Relay:
                     data, addr = sock.recvfrom(65535)
                 except OSError:
                     continue
+                now = time.monotonic()
+                if not self._passes(now):
+                    continue
                 mid = mavlink_msgid(data)
                 if sock is self.sim_sock:
                     self.sim_addr = addr
                     if mid not in self.drop_to_daemon:
                         self.daemon_sock.sendto(data, self.daemon_addr)
                 else:
-                    now = time.monotonic()
-                    if mid is not None:
-                        self.last_from_daemon_s[mid] = now
-                        self.count_from_daemon[mid] = self.count_from_daemon.get(mid, 0) + 1
+                    self._from_daemon(mid, now)
                     if self.sim_addr is not None:
                         self.sim_sock.sendto(data, self.sim_addr)
+
+    def _passes(self, now_s: float) -> bool:
+        """Whether a datagram read at now_s is relayed (this relay: always)."""
+        return True
+
+    def _from_daemon(self, mid: int | None, now_s: float) -> None:
+        """Count a message of id mid from the daemon."""
+        if mid is not None:
+            self.last_from_daemon_s[mid] = now_s
+            self.count_from_daemon[mid] = self.count_from_daemon.get(mid, 0) + 1
 
     def inject_to_daemon(self, data: bytes) -> None:
         """Send raw bytes to the daemon from the autopilot's address (as if the sim sent them)."""
