@@ -139,6 +139,12 @@ class SupervisorParams:
     hold_after_stale_s: float = bounded(
         2.0, lo=0.0, hi=60.0, doc="data still stale this long after braking: ask for hold"
     )
+    hold_settle_s: float = bounded(
+        2.5, lo=0.0, hi=30.0,
+        doc="data healthy again in HOLDING while the mode is still ours: keep zero velocity "
+        "until this long after the hold request (it may still take effect: a mode command is "
+        "re-sent for 2 s, ArduPilot reports its mode at 1 Hz), then fly on",
+    )
     prestream_s: float = bounded(
         1.0, lo=0.0, hi=10.0,
         doc="setpoints streamed before the mode request (at least the autopilot's need x "
@@ -662,6 +668,12 @@ class Supervisor:
         if self._stale_reason(obs) is None:
             self._unhealthy_since_s = None
             if obs.mode is Mode.OFFBOARD:
+                # our hold request may still be on its way (or done, and not yet reported):
+                # flying on now would read it as a pilot's mode change when it lands
+                asked = self._last_request_s.get(Request.HOLD)
+                if asked is not None and obs.now_s - asked < self.params.hold_settle_s:
+                    return Setpoint.ZERO
+                self._requests.append(Request.CANCEL_MODE)
                 self._go(obs, State.FLYING, "healthy_again")
                 return self._s_flying(obs)
             self._go(obs, State.PRESTREAM, "healthy_again", mode=obs.mode.value)

@@ -269,3 +269,28 @@ def test_params_validation_names_the_field():
     with pytest.raises(ValueError, match="alt_min_m"):
         LimitParams(alt_min_m=5.0, alt_max_m=4.0)
     assert replace(SupervisorParams(), on_arrival="land").on_arrival == "land"
+
+
+def test_a_hold_still_on_its_way_when_the_data_returns_is_ours():
+    """The race seen on ArduCopter SITL: HOLDING asked for BRAKE, the data came back 0.1 s later
+    with the firmware still in GUIDED, then BRAKE took effect. The supervisor waits for the
+    hold it asked for instead of flying on and reading BRAKE as a pilot's mode change."""
+    sup = flying(SupervisorParams(hold_after_stale_s=0.0, hold_settle_s=2.5))
+    sup.step(obs(1.0, scan_age_s=1.0))
+    d = sup.step(obs(1.1, scan_age_s=1.1))
+    assert d.state is State.HOLDING and d.requests == (Request.HOLD,)
+    for t in (1.2, 2.0, 3.5):  # healthy, still OFFBOARD: zero velocity, no new request
+        d = sup.step(obs(t))
+        assert d.state is State.HOLDING and d.setpoint is Setpoint.ZERO and d.requests == ()
+    d = sup.step(obs(3.7, mode=Mode.HOLD))  # the hold lands: ours, re-engage as after any hold
+    assert d.state is State.PRESTREAM and not d.done
+
+
+def test_a_hold_that_never_lands_is_cancelled_before_flying_on():
+    sup = flying(SupervisorParams(hold_after_stale_s=0.0, hold_settle_s=2.5))
+    sup.step(obs(1.0, scan_age_s=1.0))
+    assert sup.step(obs(1.1, scan_age_s=1.1)).state is State.HOLDING
+    assert sup.step(obs(3.5)).state is State.HOLDING
+    d = sup.step(obs(3.6))
+    assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
+    assert d.requests == (Request.CANCEL_MODE,)  # the adapter stops re-sending the hold
