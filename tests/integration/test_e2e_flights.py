@@ -317,10 +317,16 @@ def test_lidar_outage_brakes_and_flight_resumes(tmp_path):
     assert all(np.hypot(*r["vel_ned_m_s"][:2]) < 0.8 for r in brake)
 
 
+# A 4 s link drop 10 s in. On the ideal vehicle: the PX4-fitted one's position drift (a random
+# walk, docs/firmware-differences.md row 13) carried the vehicle, holding in POSCTL with the
+# link down, 0.6 m into a trunk 0.84 m away in one CI run; these tests are about what the
+# daemon does when the link drops and returns, not about PX4's drift while nobody commands it.
+LINK_DROP = ("--link-drop", "10:4", "--vehicle", "ideal")
+
 @pytest.mark.slow
 def test_link_drop_autopilot_holds_daemon_does_not_reengage(tmp_path):
     # sim seconds: boot 1 s, takeoff, engage at about 5-6 s; drop the link for 4 s at 10 s
-    f = Flight(tmp_path, "px4", sim_args=("--link-drop", "10:4"))
+    f = Flight(tmp_path, "px4", sim_args=LINK_DROP)
     rc = f.wait(90)
     assert rc == 5, f.tail()
     assert f.daemon_summary()["reason"] == "link_lost"
@@ -336,7 +342,7 @@ def test_link_drop_reengages_when_configured(tmp_path):
     text = (REPO / "configs" / "sim.yaml").read_text()
     cfg.write_text(text.replace("reengage_after_link_loss: false",
                                 "reengage_after_link_loss: true"))
-    f = Flight(tmp_path, "px4", sim_args=("--link-drop", "10:4"), config=cfg)
+    f = Flight(tmp_path, "px4", sim_args=LINK_DROP, config=cfg)
     check_clean_arrival(f, f.wait())
     states = f.states()
     assert "WAIT_LINK" in states[2:] and states.count("FLYING") >= 2
