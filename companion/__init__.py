@@ -5,7 +5,7 @@ import os
 __version__ = "0.1.0"
 
 # Thread pools of the numeric libraries. The planner's products are small (K x T x 3): a
-# second OpenBLAS thread speeds none of them up and spins between them, 0.07 of a core on
+# second OpenBLAS thread speeds none of them up and spins between them, 0.08 of a core on
 # forest_b (docs/performance.md, "The daemon's own CPU"). One thread each unless the
 # environment says otherwise; effective when companion is imported before numpy, as the
 # console scripts do.

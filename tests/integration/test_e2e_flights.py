@@ -323,6 +323,7 @@ def test_lidar_outage_brakes_and_flight_resumes(tmp_path):
 # daemon does when the link drops and returns, not about PX4's drift while nobody commands it.
 LINK_DROP = ("--link-drop", "10:4", "--vehicle", "ideal")
 
+
 @pytest.mark.slow
 def test_link_drop_autopilot_holds_daemon_does_not_reengage(tmp_path):
     # sim seconds: boot 1 s, takeoff, engage at about 5-6 s; drop the link for 4 s at 10 s

@@ -1,5 +1,5 @@
 """companion keeps numpy's BLAS to one thread: the planner's products are small, and a second
-OpenBLAS thread only spins (0.07 of a core on forest_b, docs/performance.md)."""
+OpenBLAS thread only spins (0.08 of a core on forest_b, docs/performance.md)."""
 
 import os
 import subprocess
