@@ -71,6 +71,7 @@ EXIT_CODES: dict[str, int] = {
     "timeout": 3,
     "pilot_takeover": 4,
     "position_lost": 4,  # the autopilot's failsafe has the vehicle, as after a takeover
+    "position_lost_landed": 4,  # our descent after the position was lost touched down
     "link_lost": 5,
     "geofence": 6,
     "not_armable": 7,
@@ -102,7 +103,8 @@ def exit_code(reason: str | None) -> int:
 
 
 # states in which we fly the mission: a waypoint reached here counts
-_FLYING_STATES = frozenset({State.FLYING, State.GUARD, State.BRAKING, State.HOLDING})
+_FLYING_STATES = frozenset({State.FLYING, State.GUARD, State.BRAKING, State.DESCENDING,
+                            State.HOLDING})
 _HOLD_MODES = frozenset({"AUTO.LOITER", "LOITER", "BRAKE", "POSHOLD"})
 _LAND_MODES = frozenset({"AUTO.LAND", "LAND"})
 _TAKEOFF_MODES = frozenset({"AUTO.TAKEOFF"})
@@ -922,8 +924,10 @@ class Daemon:
             log.warning("exit reason=%s mode=%s (not ours, nothing to release)", reason,
                         self.state.mode_name)
             return
-        # "return" ends above the start: land there, as the firmwares' RTL does by default
-        land = reason == "reached" and self.supervisor.params.on_arrival in ("land", "return")
+        # "return" ends above the start: land there, as the firmwares' RTL does by default;
+        # touched down by our descent after the position was lost: LAND mode disarms there
+        land = (reason == "reached" and self.supervisor.params.on_arrival in ("land", "return")
+                ) or reason == "position_lost_landed"
         log.warning("exit release reason=%s land=%s", reason, land)
         ap.send_velocity(np.zeros(3), None)
         pending = ap.request_land() if land else ap.release()

@@ -6,13 +6,13 @@ ArduPilot always), so QGroundControl or MAVProxy on the ground sees:
 
 - STATUSTEXT (at most 50 characters, "scp: " first) on every supervisor state change
   ("scp: FLYING wp 2/5, 12.3 m to go"), every waypoint reached, every refused command and
-  while the mission waits for something; severity by state (GUARD / BRAKING warning,
+  while the mission waits for something; severity by state (GUARD / BRAKING / DESCENDING warning,
   failures critical).
 - NAMED_VALUE_FLOAT at ``rates.gcs_hz``: ``scp_hz`` planner steps per second, ``scp_clr_m``
   body clearance to the nearest raw LiDAR hit, ``scp_wp_m`` distance to the current
   waypoint, ``scp_wp`` its number (1-based).
 - HEARTBEAT ``system_status`` following the supervisor: STANDBY while waiting or done,
-  ACTIVE while taking off and flying, CRITICAL in GUARD, BRAKING, HOLDING and failures.
+  ACTIVE while taking off and flying, CRITICAL in GUARD, BRAKING, DESCENDING, HOLDING and failures.
 """
 
 from __future__ import annotations
@@ -34,11 +34,12 @@ PREFIX = "scp: "
 
 _ACTIVE = frozenset({State.ARMING, State.TAKEOFF, State.PRESTREAM, State.ENGAGING,
                      State.FLYING})
-_CRITICAL = frozenset({State.GUARD, State.BRAKING, State.HOLDING, State.LINK_LOST,
-                       State.GEOFENCE, State.DISARMED, State.FAILED})
+_CRITICAL = frozenset({State.GUARD, State.BRAKING, State.DESCENDING, State.HOLDING,
+                       State.LINK_LOST, State.GEOFENCE, State.DISARMED, State.FAILED})
 _SEVERITY = {State.GUARD: MAV_SEVERITY_WARNING, State.BRAKING: MAV_SEVERITY_WARNING,
-             State.HOLDING: MAV_SEVERITY_WARNING, State.PILOT: MAV_SEVERITY_NOTICE,
-             State.LINK_LOST: MAV_SEVERITY_CRITICAL, State.GEOFENCE: MAV_SEVERITY_CRITICAL,
+             State.DESCENDING: MAV_SEVERITY_WARNING, State.HOLDING: MAV_SEVERITY_WARNING,
+             State.PILOT: MAV_SEVERITY_NOTICE, State.LINK_LOST: MAV_SEVERITY_CRITICAL,
+             State.GEOFENCE: MAV_SEVERITY_CRITICAL,
              State.DISARMED: MAV_SEVERITY_CRITICAL, State.FAILED: MAV_SEVERITY_CRITICAL,
              State.ARRIVED: MAV_SEVERITY_NOTICE}
 

@@ -15,7 +15,9 @@ is testable with hand-made observations.
     FLYING <-> GUARD (raw clearance, or the clearance left while braking from the actual
     velocity, below the guard), FLYING -> BRAKING -> HOLDING (stale data or planner fault,
     resume when healthy; GUARD too on stale data; the autopilot's position invalid, e.g. GPS
-    lost: BRAKING only, no hold asked), any engaged state -> PILOT (mode taken away:
+    lost: BRAKING, no hold asked, then DESCENDING straight down to land before the
+    autopilot's own failsafe lands blind; back to FLYING when the position returns), any
+    engaged state -> PILOT (mode taken away:
     position_lost when the position was invalid, the autopilot's failsafe), LINK_LOST or
     DISARMED (the vehicle disarmed or landed under us: crash, kill switch); FLYING ->
     GEOFENCE.
@@ -63,6 +65,7 @@ class State(enum.Enum):
     FLYING = "FLYING"
     GUARD = "GUARD"
     BRAKING = "BRAKING"
+    DESCENDING = "DESCENDING"
     HOLDING = "HOLDING"
     ARRIVED = "ARRIVED"
     PILOT = "PILOT"
@@ -101,10 +104,12 @@ class Setpoint(enum.Enum):
     ZERO = "zero"  # zero velocity: brake / hold position / pre-stream
     PLAN = "plan"  # the current plan sampled at the current time (clamped)
     BACKAWAY = "backaway"  # away from the nearest raw scan hit, guard speed
+    DESCEND = "descend"  # straight down at position_lost_descent_m_s, no altitude band
 
 
 ENGAGED = frozenset(
-    {State.PRESTREAM, State.ENGAGING, State.FLYING, State.GUARD, State.BRAKING, State.HOLDING}
+    {State.PRESTREAM, State.ENGAGING, State.FLYING, State.GUARD, State.BRAKING, State.DESCENDING,
+     State.HOLDING}
 )
 TERMINAL = frozenset(
     {State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENCE, State.DISARMED, State.FAILED}
@@ -144,6 +149,21 @@ class SupervisorParams:
         doc="data healthy again in HOLDING while the mode is still ours: keep zero velocity "
         "until this long after the hold request (it may still take effect: a mode command is "
         "re-sent for 2 s, ArduPilot reports its mode at 1 Hz), then fly on",
+    )
+    on_position_lost: Literal["brake", "descend"] = documented(
+        "descend", "the autopilot's position invalid (GPS lost: dead reckoning) for "
+        "position_lost_wait_s: descend straight down and land while the autopilot's velocity "
+        "estimate still holds (descend), or brake until the autopilot's own failsafe takes "
+        "the mode (brake: ArduCopter's EKF failsafe lands with no horizontal control, 8 s "
+        "after the GPS on its SITL, and drifts)"
+    )
+    position_lost_wait_s: float = bounded(
+        3.0, lo=0.0, hi=60.0,
+        doc="position invalid this long (braking): start the descent; a shorter GPS glitch "
+        "only brakes",
+    )
+    position_lost_descent_m_s: float = bounded(
+        0.6, lo=0.0, hi=3.0, lo_open=True, doc="descent speed after the position is lost",
     )
     prestream_s: float = bounded(
         1.0, lo=0.0, hi=10.0,
@@ -395,6 +415,8 @@ class Supervisor:
             return None
         if setpoint is Setpoint.ZERO:
             return _ZERO.copy()
+        if setpoint is Setpoint.DESCEND:  # no position needed, and below the altitude band
+            return np.array([0.0, 0.0, self.params.position_lost_descent_m_s])
         assert obs.pos_ned_m is not None
         drift = _ZERO if obs.drift_ned_m_s is None else np.asarray(obs.drift_ned_m_s, float)
         if setpoint is Setpoint.BACKAWAY:  # the motion away, whatever the drift does
@@ -427,8 +449,11 @@ class Supervisor:
             return self._zero_after_link_loss(obs)
 
         if s in ENGAGED and (not obs.armed or not obs.in_air):
-            # crashed, killed or landed under us: nothing left to fly, never re-arm
+            # crashed, killed or landed under us (or by our descent): nothing left to fly,
+            # never re-arm
             why = "disarmed" if not obs.armed else "landed"
+            if s is State.DESCENDING and obs.armed:
+                why = "position_lost_landed"  # the daemon's release asks the autopilot to land
             self._fail(obs, State.DISARMED, why, was=s.value, mode=obs.mode.value,
                        alt_m=f"{self._alt_m(obs):.2f}")
             return Setpoint.NONE
@@ -656,13 +681,29 @@ class Supervisor:
         if stale == "position_invalid":
             # no hold request: Hold / LOITER / BRAKE hold the position that is gone (real
             # firmware refuses them or lands); zero velocity is what still works, until the
-            # position is back or the autopilot's own failsafe takes the mode (position_lost)
+            # position is back, we descend, or the autopilot's own failsafe takes the mode
+            # (position_lost)
+            lost_s = obs.now_s - self._unhealthy_since_s
+            if self.params.on_position_lost == "descend" and \
+                    lost_s >= self.params.position_lost_wait_s:
+                self._go(obs, State.DESCENDING, "position_lost", lost_s=f"{lost_s:.1f}",
+                         alt_m=f"{self._alt_m(obs):.2f}", why=obs.position_fault)
+                return Setpoint.DESCEND
             return Setpoint.ZERO
         if obs.now_s - self._unhealthy_since_s >= self.params.hold_after_stale_s:
             self._go(obs, State.HOLDING, stale,
                      unhealthy_s=f"{obs.now_s - self._unhealthy_since_s:.1f}")
             self._request(obs, Request.HOLD)
         return Setpoint.ZERO
+
+    def _s_descending(self, obs: Observation) -> Setpoint:
+        """Straight down with no horizontal velocity: trunks are vertical, and the
+        autopilot's dead-reckoned velocity drifts far less than its blind landing does."""
+        if self._stale_reason(obs) is None:
+            self._unhealthy_since_s = None
+            self._go(obs, State.FLYING, "healthy_again", alt_m=f"{self._alt_m(obs):.2f}")
+            return self._s_flying(obs)
+        return Setpoint.DESCEND
 
     def _s_holding(self, obs: Observation) -> Setpoint:
         if self._stale_reason(obs) is None:

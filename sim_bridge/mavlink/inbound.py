@@ -105,7 +105,8 @@ def command(ap: Autopilot, cmd: int, p: list[float], now_s: float) -> tuple[int,
     if cmd == r.MAV_CMD_NAV_TAKEOFF:
         return ap.takeoff_command(p[6], now_s), []
     if cmd == r.MAV_CMD_NAV_LAND:
-        if not ap.armed or ap.sim.vehicle.on_ground:
+        # armed on the ground too, as both firmwares (firmware-differences row 23)
+        if not ap.armed:
             return ap.result_refused(), []
         ap.set_mode(ap.land_mode(), "land command", now_s)
         return r.MAV_RESULT_ACCEPTED, []

@@ -475,3 +475,22 @@ def test_land_and_disarm(target):
     # on the ground by its own land detector (its height estimate had drifted by up to 1.1 m
     # after a session of PX4 SITL, so the altitude says little)
     assert c.tel.latest["EXTENDED_SYS_STATE"].landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_land_command_armed_on_the_ground(target):
+    """Armed on the ground (where the daemon's descent after a GPS loss ends): NAV_LAND is
+    accepted, the land mode entered and the vehicle disarmed (measured: ArduCopter's LAND
+    2.0 s after the command; PX4 11.1 s, about its 10 s COM_DISARM_PRFLT after arming)."""
+    c = target.client
+    mode = OFFBOARD[target.kind] if target.kind == "ardupilot" else "AUTO.LOITER"
+    assert c.set_mode(mode).result == ACCEPTED
+    c.wait(lambda: c.mode == mode, 3.0, mode)
+    assert c.arm().result == ACCEPTED
+    c.wait(lambda: c.armed, 3.0, "armed in HEARTBEAT")
+    ack = c.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+    t0 = c.clock()
+    print(f"{target.name}: NAV_LAND armed on the ground -> result {ack.result}, mode {c.mode}")
+    assert ack.result == ACCEPTED
+    c.wait(lambda: c.mode in ("AUTO.LAND", "LAND"), 3.0, "land mode")
+    c.wait(lambda: not c.armed, 15.0, "disarmed by the land mode")
+    print(f"{target.name}: disarmed {c.clock() - t0:.1f} s after NAV_LAND")

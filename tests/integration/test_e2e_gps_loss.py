@@ -1,8 +1,10 @@
-"""GPS lost for 4 s mid-flight on scp-sim (``--gps-loss 12:4``: SYS_STATUS and, on ArduPilot,
-EKF_STATUS_REPORT say so as the firmware does; the odometry keeps coming): the daemon brakes
-(``position_invalid``) instead of flying on a dead-reckoned position, keeps braking (no hold
-request: a hold mode holds the position that is gone) and flies on to the goal once the GPS
-is back (slow)."""
+"""GPS lost mid-flight on scp-sim (``--gps-loss AT:FOR``: SYS_STATUS and, on ArduPilot,
+EKF_STATUS_REPORT say so as the firmware does; the odometry keeps coming) (slow).
+
+For 4 s: the daemon brakes (``position_invalid``) instead of flying on a dead-reckoned
+position (no hold request: a hold mode holds the position that is gone), starts its descent
+3 s in and flies on to the goal once the GPS is back. For good: it descends and lands, and
+LAND disarms the vehicle on the ground."""
 
 from __future__ import annotations
 
@@ -22,11 +24,12 @@ def test_gps_loss_brakes_holds_and_resumes(tmp_path, autopilot):
     states = [(r["t"], r["to_state"], r["reason"]) for r in log if r["kind"] == "state"]
     lost = [t for t, s, r in states if s == "BRAKING" and "reason=position_invalid" in r]
     assert lost, (states, f.tail())
-    # out of BRAKING: FLYING healthy_again, or GUARD when the drift while braking took the
-    # vehicle near a trunk (PX4's fitted vehicle drifts ~0.25 m/s)
-    back = [t for t, s, r in states if t > lost[0] and s != "BRAKING"]
+    # out of BRAKING / DESCENDING: FLYING healthy_again, or GUARD when the drift while
+    # braking took the vehicle near a trunk (PX4's fitted vehicle drifts ~0.25 m/s)
+    back = [t for t, s, r in states if t > lost[0] and s not in ("BRAKING", "DESCENDING")]
     assert back, states
-    # no plan is flown while the position is invalid: only the brake (zero velocity)
+    # no plan is flown while the position is invalid: the brake (zero velocity), then the
+    # descent straight down
     sent = [(r["source"], np.linalg.norm(r["vel_ned_m_s"][:2])) for r in log
             if r["kind"] == "setpoint" and lost[0] <= r["t"] < back[0]]
     seq = [(s, r.split()[0]) for _, s, r in states]
@@ -39,4 +42,21 @@ def test_gps_loss_brakes_holds_and_resumes(tmp_path, autopilot):
     assert rec["collisions"] == 0
     assert not any(s == "HOLDING" for t, s, _ in states if lost[0] <= t < back[0])
     assert 3.0 < back[0] - lost[0] < 6.0
-    assert {s for s, _ in sent} <= {"zero"}
+    assert {s for s, _ in sent} <= {"zero", "descend"}
+    descent = [t for t, s, _ in states if s == "DESCENDING"]
+    assert len(descent) == 1 and 2.9 < descent[0] - lost[0] < 3.2, states
+
+
+@pytest.mark.slow
+def test_gps_lost_for_good_descends_and_lands_on_ardupilot(tmp_path):
+    f = Flight(tmp_path, "ardupilot", sim_args=("--gps-loss", "12:120"))
+    rc = f.wait(180)
+    log = f.flight_log()
+    rec = f.sim_record()
+    states = [(r["t"], r["to_state"], r["reason"]) for r in log if r["kind"] == "state"]
+    seq = [(round(t, 1), s, r.split()[0]) for t, s, r in states]
+    print(f"FAULT gps_lost_for_good_ardupilot: rc {rc}, states {seq}, collisions "
+          f"{rec['collisions']}, truth clearance {rec['min_clearance_m']:.2f} m")
+    assert [s for _, s, _ in seq][-4:] == ["BRAKING", "DESCENDING", "DISARMED", "EXIT"], seq
+    assert "mode=LAND" in states[-1][2]  # released for LAND, which disarms on the ground
+    assert rc == 4 and rec["collisions"] == 0

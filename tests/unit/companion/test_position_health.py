@@ -1,6 +1,9 @@
 """The autopilot's position estimate going bad (GPS loss, EKF without an absolute position)
-while the odometry stays fresh: the tracker names it, the supervisor brakes, holds and
-resumes when it is good again, and a failsafe mode change is position_lost, not a pilot."""
+while the odometry stays fresh: the tracker names it, the supervisor brakes, then descends
+and lands (or only brakes), resumes when it is good again, and a failsafe mode change is
+position_lost, not a pilot."""
+
+import numpy as np
 
 from companion.daemon import exit_code
 from companion.link import events as ev
@@ -59,7 +62,7 @@ def test_tracker_names_an_ekf_without_absolute_position_after_the_gps_was_good()
 
 def test_invalid_position_brakes_without_asking_for_a_hold_then_resumes():
     # a hold mode holds the position that is gone: zero velocity in OFFBOARD is what works
-    sup = Supervisor(SupervisorParams(hold_after_stale_s=1.0))
+    sup = Supervisor(SupervisorParams(hold_after_stale_s=1.0, on_position_lost="brake"))
     assert engage(sup).state is State.FLYING
     d = sup.step(obs(1.0, position_fault="gps_lost"))
     assert d.state is State.BRAKING and d.setpoint is Setpoint.ZERO
@@ -92,3 +95,43 @@ def test_the_autopilot_failsafe_taking_the_mode_is_position_lost_not_a_takeover(
         d = sup.step(obs(t, mode=Mode.LAND))
         assert d.setpoint is Setpoint.NONE and d.requests == ()
     assert exit_code(d.exit_reason) == 4  # as a takeover: systemd does not restart it
+
+
+def test_position_lost_brakes_then_descends_and_lands():
+    """GPS lost (dead reckoning): zero velocity, no hold asked; after position_lost_wait_s
+    straight down, below the altitude band; touching down ends the flight for LAND."""
+    sup = Supervisor(SupervisorParams(position_lost_wait_s=3.0, position_lost_descent_m_s=0.6))
+    assert engage(sup).state is State.FLYING
+    lost = dict(position_fault="gps_no_fix")
+    d = sup.step(obs(1.0, **lost))
+    assert d.state is State.BRAKING and d.setpoint is Setpoint.ZERO and d.requests == ()
+    d = sup.step(obs(3.9, **lost))
+    assert d.state is State.BRAKING and np.all(d.vel_ned_m_s == 0)
+    d = sup.step(obs(4.0, **lost))
+    assert d.state is State.DESCENDING and d.transition.reason.startswith("reason=position_lost")
+    assert d.setpoint is Setpoint.DESCEND and np.allclose(d.vel_ned_m_s, [0.0, 0.0, 0.6])
+    low = np.array([1.0, 0.0, -0.05])  # far below the altitude band: still straight down
+    d = sup.step(obs(6.0, pos_ned_m=low, **lost))
+    assert d.state is State.DESCENDING and np.allclose(d.vel_ned_m_s, [0.0, 0.0, 0.6])
+    d = sup.step(obs(6.5, pos_ned_m=low, in_air=False, **lost))
+    assert d.state is State.DISARMED and d.done and d.exit_reason == "position_lost_landed"
+
+
+def test_position_back_while_descending_flies_on():
+    sup = Supervisor(SupervisorParams(position_lost_wait_s=1.0))
+    engage(sup)
+    sup.step(obs(1.0, position_fault="gps_no_fix"))
+    assert sup.step(obs(2.0, position_fault="gps_no_fix")).state is State.DESCENDING
+    d = sup.step(obs(2.5))
+    assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
+
+
+def test_failsafe_land_while_descending_is_position_lost():
+    sup = Supervisor(SupervisorParams(position_lost_wait_s=1.0))
+    engage(sup)
+    sup.step(obs(1.0, position_fault="ekf_no_position"))
+    assert sup.step(obs(2.0, position_fault="ekf_no_position")).state is State.DESCENDING
+    d = sup.step(obs(2.5, position_fault="ekf_no_position", mode=Mode.LAND))
+    assert d.state is State.PILOT and d.exit_reason == "position_lost"
+    assert d.setpoint is Setpoint.NONE
+
