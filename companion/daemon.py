@@ -209,6 +209,7 @@ class Daemon:
         self._make_autopilot = make_autopilot
         self.autopilot: Autopilot | None = None
         self._early_events: dict[type, object] = {}  # newest of each kind before the adapter
+        self._coast_wired_s = math.nan  # the adapter's link_loss_coast_s the supervisor has
         self.planner = planner
         self.perception = perception
         self.supervisor = supervisor
@@ -618,12 +619,19 @@ class Daemon:
         for event in self._early_events.values():
             self.autopilot.observe(event)
         self._early_events.clear()
-        # a little beyond the autopilot's minimum, so the first OFFBOARD request is accepted
-        need_s = self.autopilot.needs_prestream_s * self.params.control.prestream_factor
-        self.supervisor.use_autopilot(prestream_s=need_s,
-                                      link_loss_coast_s=self.autopilot.link_loss_coast_s)
+        self._wire_autopilot_needs()
         log.warning("autopilot adapter kind=%s prestream_s=%.2f link_loss_coast_s=%.2f", kind,
                     self.supervisor.prestream_s, self.supervisor.limits.link_loss_coast_s)
+
+    def _wire_autopilot_needs(self) -> None:
+        """The supervisor's pre-stream and link-loss coast from the adapter: again whenever
+        the coast changes (the autopilot's own timeout parameter, once it has answered)."""
+        ap = self.autopilot
+        assert ap is not None
+        # a little beyond the autopilot's minimum, so the first OFFBOARD request is accepted
+        need_s = ap.needs_prestream_s * self.params.control.prestream_factor
+        self._coast_wired_s = ap.link_loss_coast_s
+        self.supervisor.use_autopilot(prestream_s=need_s, link_loss_coast_s=self._coast_wired_s)
 
     def _request(self, req: Request) -> None:
         """One supervisor request, in the adapter's dialect (non-blocking)."""
@@ -653,6 +661,8 @@ class Daemon:
         self._ensure_autopilot()
         if self.autopilot is not None:
             self.autopilot.tick(now_s)
+            if self.autopilot.link_loss_coast_s != self._coast_wired_s:
+                self._wire_autopilot_needs()
         self._service_mission_watch(now_s)
         self._advance_waypoint(now_s)
         self._service_planner(now_s, want_plan=self.supervisor.state not in TERMINAL)

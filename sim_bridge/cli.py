@@ -124,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--guid-timeout", type=_positive, metavar="S", default=3.0,
                    help="ArduPilot: GUID_TIMEOUT, how long GUIDED flies the last velocity "
                    "setpoint once they stop (default 3, the firmware default)")
+    p.add_argument("--com-of-loss-t", type=_positive, metavar="S", default=1.0,
+                   help="PX4: COM_OF_LOSS_T, how long OFFBOARD waits for a setpoint before its "
+                   "failsafe (default 1, the firmware default)")
     p.add_argument("--duration", type=_positive, metavar="S",
                    help="stop after S sim seconds (default: run until SIGINT/SIGTERM)")
     p.add_argument("--lidar-sectors", type=_sectors, default=72,
@@ -214,6 +217,7 @@ def run_sim(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         rng=np.random.default_rng(args.seed))
     if px4:
         ap_params = px4_params() if args.boot_time is None else px4_params(args.boot_time)
+        ap_params = dataclasses.replace(ap_params, offboard_loss_s=args.com_of_loss_t)
     else:
         ap_params = (ardupilot_params() if args.boot_time is None
                      else ardupilot_params(args.boot_time))

@@ -14,8 +14,6 @@ from companion.autopilot.commands import PendingCommand
 from companion.link.mavlink_link import mavlink
 from companion.link.modes import ARDUCOPTER_GUIDED, ARDUCOPTER_MODE_NUMBERS
 
-VELOCITY_LAG_S = 0.3  # how long the vehicle takes to follow a velocity change
-
 
 class ArduPilotAutopilot(Autopilot):
     """ArduPilot Copter in GUIDED, velocity via SET_POSITION_TARGET_LOCAL_NED."""
@@ -23,15 +21,16 @@ class ArduPilotAutopilot(Autopilot):
     kind = "ardupilot"
     setpoint_max_gap_s = 1.0
     arm_in_offboard_mode = True
+    link_loss_param = "GUID_TIMEOUT"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._hold_after_s: float | None = None   # when to go from BRAKE to the hold mode
 
     @property
-    def link_loss_coast_s(self) -> float:  # type: ignore[override]
-        """GUIDED flies the last velocity for GUID_TIMEOUT, plus the vehicle's lag."""
-        return self.params.ardupilot_guid_timeout_s + VELOCITY_LAG_S
+    def default_link_loss_timeout_s(self) -> float:
+        """GUIDED flies the last velocity for GUID_TIMEOUT: as configured until Copter says."""
+        return self.params.ardupilot_guid_timeout_s
 
     def _mode(self, name: str) -> PendingCommand:
         number = ARDUCOPTER_MODE_NUMBERS[name]

@@ -25,6 +25,10 @@ from companion.link.mavlink_link import mavlink
 
 log = logging.getLogger(__name__)
 
+VELOCITY_LAG_S = 0.3  # how long the vehicle takes to follow a velocity change
+PARAM_READ_RETRY_S = 1.0  # re-ask for an unanswered parameter after this
+PARAM_READ_ATTEMPTS = 5
+
 
 class AutopilotLink(Protocol):
     """What an adapter needs from MavlinkLink / FakeLink."""
@@ -41,6 +45,8 @@ class AutopilotLink(Protocol):
         self, vel_ned_m_s: Sequence[float], yaw_rate_rad_s: float | None = None
     ) -> bool: ...
 
+    def send_param_request_read(self, name: str) -> bool: ...
+
 
 class Autopilot(ABC):
     """Dialect adapter. Class attributes tell the daemon what the autopilot needs:
@@ -49,15 +55,17 @@ class Autopilot(ABC):
     setpoint_max_gap_s: setpoints must follow each other at least this often;
     arm_in_offboard_mode: switch to the offboard mode before arming and taking off
     (ArduPilot takes off in GUIDED; PX4 takes off in AUTO.TAKEOFF and switches after);
-    link_loss_coast_s: if our setpoints stop, the vehicle keeps flying the last one about this
-    long before the autopilot's own failsafe brakes (its timeout plus the velocity lag);
+    link_loss_param: the autopilot's parameter for how long it flies the last setpoint when
+    ours stop (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT), read from it once connected;
+    link_loss_coast_s (property): that long plus the velocity lag, before its own failsafe
+    brakes (the firmware default until the autopilot answers);
     needs_prestream_s (property): stream setpoints this long before request_offboard().
     """
 
     kind: ClassVar[str]
     setpoint_max_gap_s: ClassVar[float]
     arm_in_offboard_mode: ClassVar[bool]
-    link_loss_coast_s: ClassVar[float]
+    link_loss_param: ClassVar[str]
 
     def __init__(
         self,
@@ -75,6 +83,9 @@ class Autopilot(ABC):
         self.home: ev.HomePosition | None = None
         self.position_ned_m: np.ndarray | None = None  # (3,) the latest odometry's, NED m
         self.landed_state: str = "undefined"
+        self.link_loss_timeout_s: float | None = None  # link_loss_param, as the autopilot says
+        self._param_reads = 0
+        self._next_param_read_s = -math.inf
 
     # ------------------------------------------------------------------ state
     def observe(self, event: object) -> None:
@@ -93,10 +104,43 @@ class Autopilot(ABC):
             self.position_ned_m = event.pos_ned_m
         elif isinstance(event, ev.LandedStateChanged):
             self.landed_state = event.landed_state
+        elif isinstance(event, ev.ParamValue) and event.name == self.link_loss_param:
+            self._on_link_loss_param(event)
+
+    def _on_link_loss_param(self, event: ev.ParamValue) -> None:
+        if event.param_type != mavlink.MAV_PARAM_TYPE_REAL32 or not 0.0 < event.value <= 60.0:
+            log.warning("autopilot param %s=%r type=%d rejected (want seconds in (0, 60]); "
+                        "assuming %.1f s", event.name, event.value, event.param_type,
+                        self.default_link_loss_timeout_s)
+            return
+        if event.value != self.link_loss_timeout_s:
+            log.warning("autopilot param %s=%.2f s: a link loss coasts %.2f s", event.name,
+                        event.value, event.value + VELOCITY_LAG_S)
+        self.link_loss_timeout_s = event.value
+
+    @property
+    def default_link_loss_timeout_s(self) -> float:
+        """link_loss_param's value until the autopilot answers (its firmware default)."""
+        raise NotImplementedError
+
+    @property
+    def link_loss_coast_s(self) -> float:
+        timeout = self.link_loss_timeout_s
+        return (self.default_link_loss_timeout_s if timeout is None else timeout) + VELOCITY_LAG_S
 
     def tick(self, now_s: float | None = None) -> None:
-        """Call from the loop: re-sends unacknowledged commands."""
+        """Call from the loop: re-sends unacknowledged commands, reads link_loss_param."""
+        now_s = self._clock() if now_s is None else now_s
         self.commands.tick(now_s)
+        if (self.link_loss_timeout_s is None and self.link.connected
+                and self._param_reads < PARAM_READ_ATTEMPTS and now_s >= self._next_param_read_s):
+            self._param_reads += 1
+            self._next_param_read_s = now_s + PARAM_READ_RETRY_S
+            self.link.send_param_request_read(self.link_loss_param)
+            if self._param_reads == PARAM_READ_ATTEMPTS:
+                log.warning("autopilot param %s: read %d times, no answer yet; assuming "
+                            "%.1f s", self.link_loss_param, PARAM_READ_ATTEMPTS,
+                            self.default_link_loss_timeout_s)
 
     @property
     def needs_prestream_s(self) -> float:

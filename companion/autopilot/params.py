@@ -28,9 +28,9 @@ class AutopilotParams:
     ardupilot_guid_timeout_s: float = bounded(
         3.0, lo=0.1, hi=5.0,
         doc="ArduPilot: the vehicle's GUID_TIMEOUT, how long GUIDED flies the last velocity "
-        "if our setpoints stop (firmware default 3 s); the link-loss speed limit assumes this "
-        "+ 0.3 s lag, so a lower GUID_TIMEOUT on the vehicle (set both) allows faster flight "
-        "near trunks",
+        "if our setpoints stop, until the vehicle answers the daemon's read of it (firmware "
+        "default 3 s); the link-loss speed limit assumes GUID_TIMEOUT + 0.3 s lag, so a lower "
+        "GUID_TIMEOUT on the vehicle allows faster flight near trunks",
     )
     ardupilot_require_ekf: bool = documented(
         True, "ArduPilot: armable only once EKF_STATUS_REPORT has an absolute position"

@@ -20,7 +20,11 @@ class Px4Autopilot(Autopilot):
     kind = "px4"
     setpoint_max_gap_s = 0.2
     arm_in_offboard_mode = False
-    link_loss_coast_s = 1.3  # COM_OF_LOSS_T (default 1 s) + velocity lag
+    link_loss_param = "COM_OF_LOSS_T"
+
+    @property
+    def default_link_loss_timeout_s(self) -> float:
+        return 1.0  # PX4's COM_OF_LOSS_T default
 
     @property
     def needs_prestream_s(self) -> float:

@@ -208,6 +208,25 @@ class CommandAck:
 
 
 @dataclass(frozen=True)
+class ParamValue:
+    """PARAM_VALUE from the autopilot: one of its parameters (answer to a read or a set);
+    param_type is MAV_PARAM_TYPE (PX4 sends integers bytewise in value: only REAL32 is a
+    number as it stands)."""
+
+    time_s: float
+    name: str
+    value: float
+    param_type: int
+
+    def __post_init__(self) -> None:
+        _check_time(self.time_s)
+        if not self.name:
+            raise ValueError("param name is empty")
+        if not math.isfinite(self.value):
+            raise ValueError(f"param {self.name} value must be finite, got {self.value}")
+
+
+@dataclass(frozen=True)
 class StatusText:
     """STATUSTEXT from the autopilot (pre-arm messages, failsafes)."""
 

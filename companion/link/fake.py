@@ -19,8 +19,8 @@ from companion.link.mavlink_link import TYPE_MASK_VELOCITY, TYPE_MASK_VELOCITY_Y
 @dataclass(frozen=True)
 class SentMessage:
     """One message the code under test sent: kind is "command_long", "velocity_ned",
-    "statustext" or "named_value_float"; fields hold the arguments (command, params,
-    type_mask, vel_ned_m_s, ...); "mission" (kind, seq, result) too."""
+    "statustext", "named_value_float" or "param_request_read"; fields hold the arguments
+    (command, params, type_mask, vel_ned_m_s, name, ...); "mission" (kind, seq, result) too."""
 
     time_s: float
     kind: str
@@ -82,6 +82,10 @@ class FakeLink:
         )
         if self.on_command is not None:
             self.inject(*self.on_command(command, padded))
+        return True
+
+    def send_param_request_read(self, name: str) -> bool:
+        self.sent.append(SentMessage(self._clock(), "param_request_read", {"name": name}))
         return True
 
     def send_velocity_ned(

@@ -682,6 +682,12 @@ class MavlinkLink:
                              result_name=enum_name("MAV_MISSION_RESULT", msg.type),
                              mission_type=msg.mission_type)
 
+    def _on_param_value(self, msg: object, now: float) -> ev.ParamValue:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(
+            "ascii", "replace")
+        return ev.ParamValue(time_s=now, name=name.rstrip("\x00"), value=float(msg.param_value),
+                             param_type=int(msg.param_type))
+
     def _on_statustext(self, msg: object, now: float) -> ev.StatusText:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode("utf-8", "replace")
         return ev.StatusText(time_s=now, severity=msg.severity, text=text.rstrip("\x00"))
@@ -793,6 +799,17 @@ class MavlinkLink:
             confirmation,
             *padded,
         )
+
+    def send_param_request_read(self, name: str) -> bool:
+        """PARAM_REQUEST_READ of one parameter by name; the answer is a PARAM_VALUE event.
+        False when it could not be sent."""
+        if not 0 < len(name) <= 16 or not name.isascii():
+            raise ValueError(f"param name must be 1-16 ASCII characters, got {name!r}")
+        if self.autopilot_sysid is None:
+            self.counters["send_dropped"] += 1
+            return False
+        return self._send("param_request_read_send", self.autopilot_sysid,
+                          self.autopilot_compid or 0, name.encode("ascii"), -1)
 
     def send_velocity_ned(
         self, vel_ned_m_s: Sequence[float], yaw_rate_rad_s: float | None = None

@@ -58,10 +58,11 @@ class LimitParams:
         doc="velocity lag + loop latency the approach limit assumes before braking starts",
     )
     link_loss_coast_s: float = bounded(
-        1.3, lo=0.0, hi=10.0,
-        doc="if our stream stops, the autopilot flies the last setpoint this long before its "
-        "own failsafe brakes; raised to the adapter's (PX4 COM_OF_LOSS_T 1 s + lag = 1.3 s; "
-        "ArduPilot GUIDED 3 s + lag = 3.3 s)",
+        0.0, lo=0.0, hi=10.0,
+        doc="if our stream stops, the autopilot flies the last setpoint at least this long "
+        "before its own failsafe brakes; raised to the adapter's: the autopilot's timeout "
+        "parameter as it answers it (PX4 COM_OF_LOSS_T, ArduPilot GUID_TIMEOUT) + 0.3 s lag, "
+        "its firmware default (1 s, 3 s) until then",
     )
     link_loss_decel_m_s2: float = bounded(
         2.0, lo=0.0, hi=20.0, lo_open=True,

@@ -119,6 +119,9 @@ class ArduPilot(Autopilot):
     def mode_after_takeoff(self) -> int:
         return GUIDED
 
+    def parameters(self) -> dict[str, float]:
+        return {"GUID_TIMEOUT": self.params.guided_timeout_s}
+
     def land_mode(self) -> int:
         return LAND
 

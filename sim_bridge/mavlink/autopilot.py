@@ -184,6 +184,10 @@ class Autopilot:
     def land_mode(self) -> Any:
         raise NotImplementedError
 
+    def parameters(self) -> dict[str, float]:
+        """The firmware parameters PARAM_REQUEST_READ answers (REAL32, by name or index)."""
+        raise NotImplementedError
+
     def result_refused(self) -> int:
         """ACK result for a command refused in the current state (arming checks, mode)."""
         raise NotImplementedError

@@ -53,6 +53,8 @@ def handle(ap: Autopilot, msg: Any, now_s: float) -> list[Reply]:
         ap.handle_request_data_stream(msg)
     elif kind.startswith("MISSION_"):
         replies = _handle_mission(ap, msg, now_s)
+    elif kind == "PARAM_REQUEST_READ":
+        replies = _handle_param_read(ap, msg)
     replies.extend(ap.take_pending())
     return replies
 
@@ -67,6 +69,27 @@ def _handle_mission(ap: Autopilot, msg: Any, now_s: float) -> list[Reply]:
         ap.counters.foreign_target += 1
         return []
     return [Reply(m, to_sender) for m, to_sender in ap.mission.handle(msg, now_s)]
+
+
+def _handle_param_read(ap: Autopilot, msg: Any) -> list[Reply]:
+    """PARAM_VALUE for a parameter we model (by name when param_index is -1); nothing for
+    any other, as both firmwares answer an unknown name (conformance)."""
+    if not ap.for_me(msg.target_system, msg.target_component):
+        ap.counters.foreign_target += 1
+        return []
+    params = ap.parameters()
+    names = list(params)
+    raw = msg.param_id
+    name = (raw if isinstance(raw, str) else raw.decode("ascii", "replace")).rstrip("\x00")
+    if msg.param_index >= 0:
+        name = names[msg.param_index] if msg.param_index < len(names) else ""
+    if name not in params:
+        ap.ignore("unknown_param", f"param={name!r} index={msg.param_index}")
+        return []
+    value = ap.mav.param_value_encode(name.encode("ascii"), params[name],
+                                      mavlink.MAV_PARAM_TYPE_REAL32, len(names),
+                                      names.index(name))
+    return [Reply(value, True)]
 
 
 def _ack(ap: Autopilot, msg: Any, command: int, result: int) -> Reply:

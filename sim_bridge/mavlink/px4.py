@@ -107,6 +107,9 @@ class Px4(Autopilot):
     def mode_after_takeoff(self) -> tuple[int, int]:
         return HOLD
 
+    def parameters(self) -> dict[str, float]:
+        return {"COM_OF_LOSS_T": self.params.offboard_loss_s}
+
     def land_mode(self) -> tuple[int, int]:
         return LAND
 

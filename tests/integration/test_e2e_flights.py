@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from companion.cli.processes import free_udp_port, stop_process
 
@@ -239,13 +238,11 @@ def test_ardupilot_flies_forest_a_to_the_goal(tmp_path):
     # GUIDED flies the last velocity for GUID_TIMEOUT if our stream stops, and the daemon keeps
     # every setpoint one that such a blind coast survives. At the firmware default (3 s) that
     # slows the vehicle near every trunk (68 s to timeouts measured); as the README advises,
-    # the vehicle (here the simulator) and the mission both set GUID_TIMEOUT to 1 s.
-    mission = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
-    mission["autopilot"] = {"ardupilot_guid_timeout_s": 1.0}
-    config = tmp_path / "mission.yaml"
-    config.write_text(yaml.safe_dump(mission))
-    f = Flight(tmp_path, "ardupilot", sim_args=("--guid-timeout", "1"), config=config)
+    # the vehicle (here the simulator) sets GUID_TIMEOUT to 1 s, and the daemon reads it.
+    f = Flight(tmp_path, "ardupilot", sim_args=("--guid-timeout", "1"))
     check_clean_arrival(f, f.wait())
+    out = (tmp_path / "companion.out").read_text()
+    assert "autopilot param GUID_TIMEOUT=1.00 s: a link loss coasts 1.30 s" in out, f.tail()
     assert "ARRIVED" in f.states()
 
 

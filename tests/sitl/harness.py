@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 import subprocess
 import sys
 import time
@@ -67,13 +68,21 @@ class SitlFlight:
         err = self.workdir / "companion.err"
         return err.read_text()[-3000:] if err.is_file() else ""
 
+    def link_loss_param(self) -> tuple[str, float] | None:
+        """The autopilot's link-loss timeout as the daemon read it from the firmware (its
+        log line), or None when it never answered."""
+        out = self.workdir / "companion.out"
+        found = _PARAM_READ.search(out.read_text()) if out.is_file() else None
+        return None if found is None else (found[1], float(found[2]))
 
-def mission(tmp: Path, guid_timeout_s: float | None, cost: dict | None = None) -> Path:
-    """configs/sim.yaml, with the ArduPilot GUID_TIMEOUT the firmware was given and ``cost``
-    (planner.cost keys) over the planner's defaults."""
+
+_PARAM_READ = re.compile(r"autopilot param (\w+)=([0-9.]+) s: a link loss coasts")
+
+
+def mission(tmp: Path, cost: dict | None = None) -> Path:
+    """configs/sim.yaml with ``cost`` (planner.cost keys) over the planner's defaults; the
+    firmware's GUID_TIMEOUT / COM_OF_LOSS_T the daemon reads from the firmware itself."""
     data = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
-    if guid_timeout_s is not None:
-        data["autopilot"] = {"ardupilot_guid_timeout_s": guid_timeout_s}
     if cost:
         data.setdefault("planner", {}).setdefault("cost", {}).update(cost)
     path = tmp / "mission.yaml"
@@ -91,11 +100,10 @@ def start_firmware(kind: str, tmp: Path, guid_timeout_s: float | None = None,
                                instance=next(_instances), params=params, gcs_port=gcs_port)
 
 
-def _daemon_argv(tmp: Path, world: str, port: int, guid_timeout_s: float | None,
-                 timeout_s: float, cost: dict | None = None) -> list[str]:
+def _daemon_argv(tmp: Path, world: str, port: int, timeout_s: float,
+                 cost: dict | None = None) -> list[str]:
     goal = load_world(world).goal
-    return [str(BIN / "scp-companion"), "run", "--config",
-            str(mission(tmp, guid_timeout_s, cost)),
+    return [str(BIN / "scp-companion"), "run", "--config", str(mission(tmp, cost)),
             "--connect", f"udpin:127.0.0.1:{port}",
             "--goal", f"{goal[0]:g},{goal[1]:g},{goal[2]:g}", "--log-dir", str(tmp / "logs"),
             "--summary-json", str(tmp / "summary.json"), "--timeout-s", str(timeout_s)]
@@ -134,9 +142,9 @@ def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
              "--record", str(tmp / "record.json"), "--log-level", "WARNING"],
             cwd=REPO, stdout=logs[-1], stderr=subprocess.STDOUT))
         logs.append((tmp / "companion.err").open("w"))
-        daemon = firmware.popen(_daemon_argv(tmp, world, daemon_port, guid_timeout_s, timeout_s,
-                                             cost),
-                                cwd=REPO, stdout=subprocess.DEVNULL, stderr=logs[-1])
+        logs.append((tmp / "companion.out").open("w"))
+        daemon = firmware.popen(_daemon_argv(tmp, world, daemon_port, timeout_s, cost),
+                                cwd=REPO, stdout=logs[-1], stderr=logs[-2])
         procs.append(daemon)
         rc = _wait(daemon, timeout_s)
     finally:
@@ -155,7 +163,8 @@ def fly_standin(kind: str, world: str, tmp: Path, guid_timeout_s: float | None =
     port = free_udp_port()
     procs: list[subprocess.Popen] = []
     with (tmp / "scp-sim.log").open("w") as sim_log, \
-            (tmp / "companion.err").open("w") as daemon_log:
+            (tmp / "companion.err").open("w") as daemon_log, \
+            (tmp / "companion.out").open("w") as daemon_out:
         try:
             procs.append(subprocess.Popen(
                 [str(BIN / "scp-sim"), "--world", world, "--autopilot", autopilot,
@@ -163,8 +172,8 @@ def fly_standin(kind: str, world: str, tmp: Path, guid_timeout_s: float | None =
                  "--boot-time", str(STANDIN_BOOT_S),
                  "--guid-timeout", str(guid_timeout_s or 3.0), "--log-level", "WARNING"],
                 cwd=REPO, stdout=sim_log, stderr=subprocess.STDOUT))
-            daemon = subprocess.Popen(_daemon_argv(tmp, world, port, guid_timeout_s, timeout_s),
-                                      cwd=REPO, stdout=subprocess.DEVNULL, stderr=daemon_log)
+            daemon = subprocess.Popen(_daemon_argv(tmp, world, port, timeout_s),
+                                      cwd=REPO, stdout=daemon_out, stderr=daemon_log)
             procs.append(daemon)
             rc = _wait(daemon, timeout_s)
         finally:

@@ -82,14 +82,12 @@ def _home(conn: Any, sysid: int, timeout_s: float = 90.0) -> Any:
     raise AssertionError("no HOME_POSITION on the ground station's link")
 
 
-def _config(tmp: Path, source: str, guid_timeout_s: float | None) -> Path:
+def _config(tmp: Path, source: str) -> Path:
     data = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
     data.pop("goal", None)
     data["mission"] = {"acceptance_radius_m": 0.8}
     if source == "autopilot":
         data["mission"]["source"] = "autopilot"
-    if guid_timeout_s is not None:
-        data["autopilot"] = {"ardupilot_guid_timeout_s": guid_timeout_s}
     data.setdefault("rates", {})["gcs_hz"] = 1.0
     path = tmp / "mission.yaml"
     path.write_text(yaml.safe_dump(data))
@@ -180,7 +178,7 @@ def fly_mission(source: str, kind: str, tmp: Path, timeout_s: float = 150.0,
         logs.append((tmp / "companion.err").open("w"))
         daemon = firmware.popen(
             [str(BIN / "scp-companion"), "run", "--config",
-             str(_config(tmp, source, guid_timeout_s if kind == "arducopter" else None)),
+             str(_config(tmp, source)),
              "--connect", f"udpin:127.0.0.1:{port}", *goals, "--log-dir", str(tmp / "logs"),
              "--summary-json", str(tmp / "summary.json"), "--timeout-s", str(timeout_s)],
             cwd=REPO, stdout=subprocess.DEVNULL, stderr=logs[-1])

@@ -106,7 +106,7 @@ def test_gps_loss_on_arducopter(tmp_path):
              "--record", str(tmp_path / "record.json"), "--log-level", "WARNING"],
             cwd=REPO, stdout=files[-1], stderr=subprocess.STDOUT))
         files.append((tmp_path / "companion.err").open("w"))
-        daemon = firmware.popen(_daemon_argv(tmp_path, "forest_a", daemon_port, None, 240.0),
+        daemon = firmware.popen(_daemon_argv(tmp_path, "forest_a", daemon_port, 240.0),
                                 cwd=REPO, stdout=subprocess.DEVNULL, stderr=files[-1])
         procs.append(daemon)
         deadline = time.monotonic() + 150.0

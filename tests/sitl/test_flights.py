@@ -35,6 +35,9 @@ def test_daemon_flies_through_forest(tmp_path, target, kind, world, guid_timeout
         with Path(os.environ[RESULTS_ENV]).open("a") as out:
             out.write(json.dumps(row) + "\n")
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
+    # the daemon read the link-loss timeout from the firmware (PARAM_REQUEST_READ)
+    expected = ("COM_OF_LOSS_T", 1.0) if kind == "px4" else ("GUID_TIMEOUT", row["guid_timeout_s"])
+    assert f.link_loss_param() == expected, f.tail()
     truth = f.ground_truth
     assert truth["collisions"] == 0, row
     assert truth["min_clearance_m"] >= MIN_CLEARANCE_M[kind], row

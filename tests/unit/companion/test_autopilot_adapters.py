@@ -73,6 +73,49 @@ def test_link_loss_coast_follows_the_vehicles_guid_timeout():
         AutopilotParams(ardupilot_guid_timeout_s=0.0)
 
 
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+
+
+@pytest.mark.parametrize(("kind", "name"), [("px4", "COM_OF_LOSS_T"),
+                                            ("ardupilot", "GUID_TIMEOUT")])
+def test_link_loss_timeout_is_read_from_the_autopilot(kind, name):
+    clock = Clock()
+    link = FakeLink(kind, clock=clock)
+    ap = make_autopilot(link, kind, clock=clock)
+    ap.tick()
+    reads = [m.fields["name"] for m in link.sent if m.kind == "param_request_read"]
+    assert reads == [name]
+    clock.t += 0.5
+    ap.tick()  # not re-asked within PARAM_READ_RETRY_S
+    assert sum(m.kind == "param_request_read" for m in link.sent) == 1
+    ap.observe(ev.ParamValue(clock.t, "SYSID_THISMAV", 0.5, REAL32))  # another parameter
+    ap.observe(ev.ParamValue(clock.t, name, 0.5, mavlink.MAV_PARAM_TYPE_INT32))  # not a number
+    ap.observe(ev.ParamValue(clock.t, name, 600.0, REAL32))  # out of range
+    assert ap.link_loss_timeout_s is None
+    ap.observe(ev.ParamValue(clock.t, name, 0.5, REAL32))
+    assert ap.link_loss_timeout_s == 0.5 and ap.link_loss_coast_s == pytest.approx(0.8)
+    clock.t += 5.0
+    ap.tick()  # answered: never asked again
+    assert sum(m.kind == "param_request_read" for m in link.sent) == 1
+
+
+def test_an_unanswered_parameter_is_asked_five_times_then_the_default_stays():
+    clock = Clock()
+    link = FakeLink("px4", clock=clock)
+    ap = make_autopilot(link, "px4", clock=clock)
+    for _ in range(20):
+        ap.tick()
+        clock.t += 0.5
+    assert sum(m.kind == "param_request_read" for m in link.sent) == 5
+    assert ap.link_loss_timeout_s is None and ap.link_loss_coast_s == pytest.approx(1.3)
+
+
+def test_parameters_are_not_asked_for_while_the_link_is_down():
+    link = FakeLink("ardupilot", connected=False)
+    make_autopilot(link, "ardupilot").tick()
+    assert not any(m.kind == "param_request_read" for m in link.sent)
+
+
 def test_px4_offboard_request_when_armed(clock):
     link, ap = setup("px4", clock)
     ap.observe(status("px4", px4_custom_mode(4, 3), armed=True))

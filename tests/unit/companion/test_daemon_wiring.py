@@ -11,7 +11,7 @@ from companion.link import events as ev
 from companion.link.fake import FakeLink
 from companion.perception import Perception
 from companion.planner import PlannerConfig, make_planner
-from companion.supervisor import State, Supervisor, SupervisorParams
+from companion.supervisor import LimitParams, State, Supervisor, SupervisorParams
 
 
 def wired(kind: str, params: SupervisorParams, factor: float = 1.3) -> Daemon:
@@ -50,6 +50,18 @@ def test_link_loss_coast_comes_from_the_adapter(kind, coast_s):
     d = wired(kind, p)
     assert d.supervisor.limits.link_loss_coast_s == pytest.approx(coast_s)
     assert d.supervisor.params.limits.link_loss_coast_s == p.limits.link_loss_coast_s
+
+
+def test_link_loss_coast_follows_the_autopilots_answer():
+    d = wired("px4", SupervisorParams())
+    d.link.inject(ev.ParamValue(10.0, "COM_OF_LOSS_T", 0.5, 9))  # MAV_PARAM_TYPE_REAL32
+    d.tick(10.05)
+    assert d.supervisor.limits.link_loss_coast_s == pytest.approx(0.8)
+    # a configured floor stays a floor
+    d = wired("ardupilot", SupervisorParams(limits=LimitParams(link_loss_coast_s=2.0)))
+    d.link.inject(ev.ParamValue(10.0, "GUID_TIMEOUT", 1.0, 9))
+    d.tick(10.05)
+    assert d.supervisor.limits.link_loss_coast_s == pytest.approx(2.0)
 
 
 def test_link_lost_shutdown_sends_zero_velocity_anyway():

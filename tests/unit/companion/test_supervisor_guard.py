@@ -95,11 +95,12 @@ def test_setpoint_toward_a_trunk_survives_a_link_loss():
     hits = trunk + 0.75 * np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 72, endpoint=False)),
                                     np.sin(a)], axis=1)
     sup = flying()
+    sup.use_autopilot(prestream_s=0.0, link_loss_coast_s=1.3)  # PX4: COM_OF_LOSS_T 1 s + lag
     d = sup.step(obs(1.0, pos_ned_m=pos, plan_vel_ned_m_s=np.array([0.97, -1.75, 0.0]),
                      hits_ne_m=hits, clearance_m=2.9))
     v = d.vel_ned_m_s[:2]
     speed = float(np.linalg.norm(v))
-    blind_m = speed * LIM.link_loss_coast_s + speed**2 / (2 * LIM.link_loss_decel_m_s2)
+    blind_m = speed * 1.3 + speed**2 / (2 * LIM.link_loss_decel_m_s2)
     u = v / speed
     rel = trunk - pos[:2]
     along = np.clip(rel @ u, 0.0, blind_m)

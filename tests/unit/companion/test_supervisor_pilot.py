@@ -95,7 +95,7 @@ def test_approach_limit_uses_the_autopilot_coast_time():
     for coast_s in (1.3, 3.3):
         sup = Supervisor(SupervisorParams())
         sup.use_autopilot(prestream_s=0.0, link_loss_coast_s=coast_s)
-        assert sup.params.limits.link_loss_coast_s == 1.3  # configured value untouched
+        assert sup.params.limits.link_loss_coast_s == 0.0  # configured value untouched
         d = engage(sup, **o)
         assert d.setpoint is Setpoint.PLAN
         speeds[coast_s] = float(d.vel_ned_m_s[0])
