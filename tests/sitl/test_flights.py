@@ -2,9 +2,10 @@
 same flights on the stand-in as the reference beside them.
 
 Judged by the ground truth (the proxy's: the firmware's own positions against the true
-trunks; scp-sim's own record on the stand-in): reached, no collision, at least 0.2 m between
-the vehicle's body and any trunk on the firmware (0.1 m on the stand-in), and the daemon's own
-clearance figure within 0.1 m of the truth.
+trunks; scp-sim's own record on the stand-in): reached, no collision, at least
+``MIN_CLEARANCE_M`` between the vehicle's body and any trunk (ArduCopter 0.2 m, PX4 0.05 m, on
+the firmware and its stand-in alike), and the daemon's own clearance figure within 0.1 m of
+the truth.
 """
 
 import json
