@@ -119,9 +119,9 @@ class Autopilot(ABC):
         self.link_loss_timeout_s = event.value
 
     @property
+    @abstractmethod
     def default_link_loss_timeout_s(self) -> float:
         """link_loss_param's value until the autopilot answers (its firmware default)."""
-        raise NotImplementedError
 
     @property
     def link_loss_coast_s(self) -> float:
