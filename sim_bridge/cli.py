@@ -168,6 +168,11 @@ def _add_proxy_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--lidar-fine", action="store_true")
     q.add_argument("--lidar-rate", type=_positive, default=10.0, metavar="HZ")
     q.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+    q.add_argument("--position", choices=("truth", "estimate"), default="truth",
+                   help="where the vehicle is, for the scans and the record: the SITL's own "
+                   "state (PX4 HIL_STATE_QUATERNION, ArduPilot SIM_STATE) where it gives one, "
+                   "else its estimate (default truth); or always the estimate "
+                   "(LOCAL_POSITION_NED)")
     q.add_argument("--seed", type=int, default=0)
     _add_common(q)
 

@@ -80,6 +80,7 @@ class ArduPilot(Autopilot):
     autopilot_type = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
     gps_fix_type = 6  # what ArduCopter SITL's simulated GPS reports (GPS_RAW_INT, measured)
     projection = "equirect"  # Location::offset
+    truth_msg_id: ClassVar[int] = mavlink.MAVLINK_MSG_ID_SIM_STATE
     flight_sw_version = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
     setpoint_frames = frozenset({
         mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,

@@ -133,6 +133,7 @@ class Autopilot:
     acks_set_mode = False  # answer the SET_MODE message with COMMAND_ACK command=11
     prearm_present = True  # SYS_STATUS marks MAV_SYS_STATUS_PREARM_CHECK present
     projection = "aeqd"  # local NED -> lat/lon (sim_bridge.mavlink.geodesy)
+    truth_msg_id: ClassVar[int] = mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION  # SITL's truth
     mission_dialect = PX4_MISSION  # the mission protocol's firmware (sim_bridge.mavlink.mission)
     # behaviour kinds a mode maps to: hold, pilot, external, takeoff, land
     needs_position = frozenset({"hold", "external", "takeoff", "land"})
@@ -386,7 +387,7 @@ class Autopilot:
             r.MAVLINK_MSG_ID_LOCAL_POSITION_NED, r.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
             r.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, r.MAVLINK_MSG_ID_HOME_POSITION, MSG_ODOMETRY,
             r.MAVLINK_MSG_ID_EKF_STATUS_REPORT, r.MAVLINK_MSG_ID_MISSION_CURRENT,
-            r.MAVLINK_MSG_ID_GPS_RAW_INT,
+            r.MAVLINK_MSG_ID_GPS_RAW_INT, self.truth_msg_id,
         }) - self.refused_streams
 
     def handle_request_data_stream(self, msg: Any) -> None:

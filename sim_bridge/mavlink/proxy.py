@@ -24,8 +24,15 @@ commands and a second source of "autopilot" messages.
 
 The world is laid out in the autopilot's local NED frame (its EKF origin), so place the
 world's start where the vehicle's local position is at take-off. The proxy runs in real time
-(time_s = wall seconds since start); it needs LOCAL_POSITION_NED and ATTITUDE to flow, which
-the companion requests from ArduPilot itself (PX4 streams them by default).
+(time_s = wall seconds since start).
+
+Where the vehicle is: a SITL's own simulated state where the firmware gives one (PX4:
+HIL_STATE_QUATERNION, ArduPilot: SIM_STATE, which the proxy asks for at ``truth_rate_hz``
+together with GPS_GLOBAL_ORIGIN, see :mod:`sim_bridge.mavlink.truth`); until then, and with
+``truth`` off or from a vehicle that gives none, the firmware's estimate (LOCAL_POSITION_NED
+and ATTITUDE, which the companion requests from ArduPilot itself; PX4 streams them by
+default). Scans are cast from that place and the record is kept of it; the record's summary
+says which (``position_source``) and, on truth, how far the estimate was from it.
 """
 
 from __future__ import annotations
@@ -49,6 +56,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim_bridge.mavlink.bridge import Link, open_link
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
 from sim_bridge.mavlink.signing import AutopilotSigning, SigningKeyError, load_key
+from sim_bridge.mavlink.truth import TRUTH_MESSAGE, Origin, Pose, truth_pose
 from sim_bridge.physics.lidar import LidarParams, cast_scan
 from sim_bridge.physics.record import FlightRecord
 from sim_bridge.physics.world import World, WorldError, load_world
@@ -165,10 +173,16 @@ class ProxyParams:
     vehicle_radius_m: float = 0.3
     goal_radius_m: float = 0.5
     idle_sleep_s: float = 0.001
+    truth: bool = True  # the SITL's own state where it gives one, else the estimate
+    truth_rate_hz: float = 50.0
+    truth_request_s: float = 1.0  # ask again this often until the truth flows
+    truth_stale_s: float = 0.5  # the estimate again when the truth is this old
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.lidar_rate_hz) and self.lidar_rate_hz > 0):
-            raise ValueError(f"lidar_rate_hz must be finite and > 0, got {self.lidar_rate_hz}")
+        for name in ("lidar_rate_hz", "truth_rate_hz", "truth_request_s", "truth_stale_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
         if not 1 <= self.scan_compid <= 255:
             raise ValueError(f"scan_compid must be in [1, 255], got {self.scan_compid}")
 
@@ -192,11 +206,18 @@ class Proxy:
         self.pos_ned_m: np.ndarray | None = None
         self.vel_ned_m_s = np.zeros(3)
         self.yaw_rad: float | None = None
+        self.autopilot_type: int | None = None
+        self.origin: Origin | None = None
+        self.truth: Pose | None = None
+        self._truth_s = -math.inf  # when the last truth came
+        self._next_truth_request_s = 0.0
+        self.estimate_error_m: list[float] = []  # horizontal, at each estimate while on truth
         self._mav: Any = None
         self._next_scan_s = 0.0
         self._stop = False
         self.forwarded = {"to_companion": 0, "to_autopilot": 0}
         self.dropped_bad = 0
+        self.kept_back = 0  # from the autopilot, for the proxy only (see _ours)
         self.scans_sent = 0
 
     def stop(self) -> None:
@@ -211,6 +232,20 @@ class Proxy:
         self.forwarded[key] += 1
         return True
 
+    def _ours(self, msg: Any) -> bool:
+        """The truth stream and the answers to the proxy's own requests: not the companion's
+        (a real vehicle gives it neither)."""
+        if (getattr(msg, "target_system", None), getattr(msg, "target_component", None)) == \
+                (self.ap_sysid, self.params.scan_compid):
+            return True
+        return msg.get_type() == self._truth_name()
+
+    def _truth_name(self) -> str | None:
+        """The name of the autopilot's truth message, None if the proxy does not use one."""
+        if not self.params.truth or self.autopilot_type not in TRUTH_MESSAGE:
+            return None
+        return TRUTH_MESSAGE[self.autopilot_type][1]
+
     def _observe(self, msg: Any, now_s: float) -> None:
         r = mavlink
         kind = msg.get_type()
@@ -218,6 +253,7 @@ class Proxy:
         if (kind == "HEARTBEAT" and self.ap_sysid is None
                 and msg.autopilot != r.MAV_AUTOPILOT_INVALID):
             self.ap_sysid, self.ap_compid = sysid, compid
+            self.autopilot_type = int(msg.autopilot)
             self._mav = r.MAVLink(None, srcSystem=sysid, srcComponent=self.params.scan_compid)
             if self.signing is not None:
                 self.signing.attach(self._mav, self.params.scan_link_id)
@@ -227,14 +263,66 @@ class Proxy:
             return
         if (sysid, compid) != (self.ap_sysid, self.ap_compid):
             return
+        on_truth = now_s - self._truth_s <= self.params.truth_stale_s
         if kind == "ATTITUDE" and math.isfinite(msg.yaw):
-            self.yaw_rad = float(msg.yaw)
+            if not on_truth:
+                self.yaw_rad = float(msg.yaw)
         elif kind == "LOCAL_POSITION_NED":
             pos = np.array([msg.x, msg.y, msg.z], dtype=float)
             vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
-            if np.isfinite(pos).all() and np.isfinite(vel).all():
-                self.pos_ned_m, self.vel_ned_m_s = pos, vel
-                self.record.add_sample(now_s, pos, vel, self.yaw_rad or 0.0)
+            if not (np.isfinite(pos).all() and np.isfinite(vel).all()):
+                return
+            if on_truth and self.truth is not None:
+                self.estimate_error_m.append(float(np.hypot(*(pos - self.truth.pos_ned_m)[:2])))
+            else:
+                self._take(now_s, Pose(pos, vel, self.yaw_rad or 0.0), "estimate")
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            self.origin = Origin.from_msg(msg)
+        elif self.origin is not None and kind == self._truth_name():
+            pose = truth_pose(msg, self.origin, self.autopilot_type)
+            if pose is not None:
+                self.truth, self._truth_s = pose, now_s
+                self._take(now_s, pose, kind)
+
+    def _take(self, now_s: float, pose: Pose, source: str) -> None:
+        """Place the vehicle at ``pose``, from ``source`` (an event when the source changes)."""
+        if self.record.meta.get("position_source") != source:
+            self.record.meta["position_source"] = source
+            self.record.add_event(now_s, "position_source", source)
+            log.warning("position from %s", source)
+        self.pos_ned_m, self.vel_ned_m_s, self.yaw_rad = (pose.pos_ned_m, pose.vel_ned_m_s,
+                                                           pose.yaw_rad)
+        self.record.add_sample(now_s, pose.pos_ned_m, pose.vel_ned_m_s, pose.yaw_rad)
+
+    def _request_truth(self, now_s: float) -> None:
+        """Ask for the truth stream and the EKF origin until the truth flows."""
+        p = self.params
+        if (self._truth_name() is None or self._mav is None
+                or now_s - self._truth_s <= p.truth_stale_s or now_s < self._next_truth_request_s):
+            return
+        self._next_truth_request_s = now_s + p.truth_request_s
+        r = mavlink
+        target = (self.ap_sysid, self.ap_compid)
+        self._send(self._mav.command_long_encode(
+            *target, r.MAV_CMD_SET_MESSAGE_INTERVAL, 0, TRUTH_MESSAGE[self.autopilot_type][0],
+            1e6 / p.truth_rate_hz, 0, 0, 0, 0, 0), self.autopilot)
+        if self.origin is None:
+            self._send(self._mav.command_long_encode(
+                *target, r.MAV_CMD_REQUEST_MESSAGE, 0, r.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+                0, 0, 0, 0, 0, 0), self.autopilot)
+
+    def _send(self, msg: Any, dest: Link) -> None:
+        dest.write(msg.pack(self._mav))
+        self._mav.seq = (self._mav.seq + 1) % 256
+
+    def finish(self) -> None:
+        """Put how far the estimate was from the truth into the record's summary."""
+        err = self.estimate_error_m
+        if err:
+            self.record.meta["estimate_error_m"] = {
+                "samples": len(err), "median": round(float(np.median(err)), 3),
+                "p95": round(float(np.percentile(err, 95)), 3),
+                "max": round(float(np.max(err)), 3)}
 
     def _send_scan(self, now_s: float) -> None:
         if self._mav is None or self.pos_ned_m is None or self.yaw_rad is None:
@@ -247,20 +335,25 @@ class Proxy:
                 int(now_s * 1e6), f["sensor_type"], f["distances"], f["increment"],
                 f["min_distance"], f["max_distance"], f["increment_f"], f["angle_offset"],
                 f["frame"])
-            buf = msg.pack(self._mav)
-            self._mav.seq = (self._mav.seq + 1) % 256
-            self.companion.write(buf)
+            self._send(msg, self.companion)
         self.scans_sent += 1
 
     def step_once(self, now_s: float) -> None:
         for msg in self.autopilot.recv():
-            if self._forward(msg, self.companion, "to_companion"):
-                self._observe(msg, now_s)
+            if msg.get_type() == "BAD_DATA":
+                self.dropped_bad += 1
+                continue
+            self._observe(msg, now_s)
+            if self._ours(msg):
+                self.kept_back += 1
+            else:
+                self._forward(msg, self.companion, "to_companion")
         for msg in self.companion.recv():
             if self.signing is not None and msg.get_type() != "BAD_DATA" and \
                     not self.signing.accept(msg, "companion"):
                 continue
             self._forward(msg, self.autopilot, "to_autopilot")
+        self._request_truth(now_s)
         if now_s >= self._next_scan_s:
             self._next_scan_s = now_s + 1.0 / self.params.lidar_rate_hz
             self._send_scan(now_s)
@@ -273,8 +366,10 @@ class Proxy:
                 break
             self.step_once(now_s)
             time.sleep(self.params.idle_sleep_s)
-        log.info("proxy stopped forwarded=%s scans=%d bad=%d signing_rejected=%s "
-                 "rejected_address=%s", self.forwarded, self.scans_sent, self.dropped_bad,
+        self.finish()
+        log.info("proxy stopped forwarded=%s kept_back=%d scans=%d bad=%d signing_rejected=%s "
+                 "rejected_address=%s", self.forwarded, self.kept_back, self.scans_sent,
+                 self.dropped_bad,
                  "off" if self.signing is None else dict(self.signing.rejected),
                  getattr(self.autopilot, "rejected_address", 0))
 
@@ -293,7 +388,7 @@ def run_proxy(args: argparse.Namespace) -> int:
         print(f"scp-sim proxy: {exc}", file=sys.stderr)
         return 1
     params = ProxyParams(lidar_rate_hz=args.lidar_rate, lidar_sectors=args.lidar_sectors,
-                         lidar_fine=args.lidar_fine)
+                         lidar_fine=args.lidar_fine, truth=args.position == "truth")
     proxy = Proxy(world, ap, comp, params, LidarParams(), np.random.default_rng(args.seed),
                   signing)
     install_stop(proxy.stop)

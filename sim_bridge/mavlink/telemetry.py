@@ -91,6 +91,13 @@ def build(ap: Autopilot, msg_id: int, now_s: float) -> Any | None:
         return ap.mav.home_position_encode(lat, lon, alt, *ap.home_ned_m.tolist(),
                                            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                                            int(now_s * 1e6))
+    if msg_id == r.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+        if not ap.booted:
+            return None
+        lat, lon, alt, _ = global_position(ap, np.zeros(3))
+        return ap.mav.gps_global_origin_encode(lat, lon, alt, int(now_s * 1e6))
+    if msg_id == ap.truth_msg_id:
+        return _truth(ap, now_s)
     if msg_id == r.MAVLINK_MSG_ID_MISSION_CURRENT:
         return ap.mission.current_message()
     if msg_id == r.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
@@ -101,3 +108,22 @@ def build(ap: Autopilot, msg_id: int, now_s: float) -> Any | None:
             caps, ap.flight_sw_version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
             0x5C9_5111 + ap.sysid)
     return ap.extra_telemetry(msg_id, now_s)
+
+
+def _truth(ap: Autopilot, now_s: float) -> Any:
+    """The simulated state, as the personality's SITL tells it (sim_bridge.mavlink.truth):
+    PX4's HIL_STATE_QUATERNION, ArduPilot's SIM_STATE (lat / lon also as float degE7, as
+    ArduCopter SITL fills them)."""
+    v = ap.sim.vehicle
+    pos, vel, yaw = v.pos_ned_m, v.vel_ned_m_s, v.yaw_rad
+    lat, lon, alt, _ = global_position(ap, pos)
+    if ap.truth_msg_id == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+        q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        cm_s = [max(-32767, min(32767, round(x * 100))) for x in vel.tolist()]
+        return ap.mav.hil_state_quaternion_encode(
+            int(now_s * 1e6), q, 0.0, 0.0, v.yaw_rate_rad_s, lat, lon, alt, *cm_s, 0, 0,
+            0, 0, -1000)
+    return ap.mav.sim_state_encode(
+        math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2), 0.0, 0.0, yaw, 0.0, 0.0, -9.80665,
+        0.0, 0.0, v.yaw_rate_rad_s, float(lat), float(lon), alt / 1000.0, 0.0, 0.0,
+        *vel.tolist(), lat, lon)

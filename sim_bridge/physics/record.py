@@ -53,6 +53,7 @@ class FlightRecord:
         self.min_clearance_m = math.inf
         self.in_collision = False
         self.goal_time_s: float | None = None
+        self.meta: dict[str, Any] = {}  # what the recorder says of its samples, in summary()
 
     @property
     def reached_goal(self) -> bool:
@@ -128,6 +129,7 @@ class FlightRecord:
             "max_speed_m_s": float(speed.max()) if n else None,
             "mean_speed_m_s": float(steps.sum() / duration) if duration > 0 else None,
             "events": len(self.events),
+            **self.meta,
         })
 
     def to_dict(self) -> dict[str, Any]:

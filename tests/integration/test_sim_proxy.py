@@ -3,6 +3,7 @@
 OBSTACLE_DISTANCE cast from its own forest at the autopilot's reported pose."""
 
 import json
+import time
 
 from tests.integration.support import (
     SimProcess,
@@ -13,6 +14,16 @@ from tests.integration.support import (
 )
 
 PROXY_COMPID = 158
+
+
+def received(conn, seconds: float) -> list:
+    """Everything the companion side gets in the next ``seconds``."""
+    out, deadline = [], time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        m = conn.recv_match(blocking=True, timeout=0.1)
+        if m is not None:
+            out.append(m)
+    return out
 
 
 def test_proxy_forwards_and_adds_forest_scans(tmp_path):
@@ -50,7 +61,39 @@ def test_proxy_forwards_and_adds_forest_scans(tmp_path):
         for _ in range(15):  # position reports the proxy has seen (and recorded) too
             wait_msg(comp, "LOCAL_POSITION_NED", 2.0)
         assert proxy.alive() and ap.alive()
+        # the stand-in's truth stream, which the proxy asked for, is kept from the companion
+        assert not [m for m in received(comp, 1.0) if m.get_type() == "HIL_STATE_QUATERNION"]
     rec = json.loads(record.read_text())
     assert rec["summary"]["samples"] > 10 and rec["summary"]["collisions"] == 0
     assert 1.0 < rec["summary"]["min_clearance_m"] < 2.0  # 2.5 - 0.5 trunk - 0.3 body = 1.7
+    # placed by the SITL's truth, as on PX4 SITL; the stand-in's estimate is its truth
+    assert rec["summary"]["position_source"] == "HIL_STATE_QUATERNION"
+    assert rec["summary"]["estimate_error_m"]["max"] < 0.05
+    assert "Traceback" not in proxy.log_text() + ap.log_text()
+
+
+def test_proxy_places_an_ardupilot_by_sim_state(tmp_path):
+    """ArduPilot streams nothing unasked: the proxy's own SIM_STATE request places it."""
+    forest = tmp_path / "one.yaml"
+    forest.write_text("name: one\ncylinders:\n  - [0.0, 2.5, 0.5]\n"
+                      "start: [0.0, 0.0, 1.5]\ngoal: [10.0, 0.0, 1.5]\n")
+    p_ap, p_comp = free_udp_port(), free_udp_port()
+    record = tmp_path / "proxy.json"
+    comp = client(p_comp)
+    ap_args = ["--world", str(forest), "--autopilot", "ardupilot", "--connect",
+               f"udpout:127.0.0.1:{p_ap}", "--boot-time", "0.5"]
+    px_args = ["proxy", "--world", str(forest), "--autopilot-url", f"udpin:127.0.0.1:{p_ap}",
+               "--companion-url", f"udpout:127.0.0.1:{p_comp}", "--record", str(record)]
+    with SimProcess(px_args, tmp_path / "proxy.log") as proxy, \
+            SimProcess(ap_args, tmp_path / "ap.log") as ap:
+        wait_msg(comp, "HEARTBEAT", 8.0, lambda m: m.get_srcComponent() == 1)
+        scan = wait_msg(comp, "OBSTACLE_DISTANCE", 5.0,
+                        lambda m: m.get_srcComponent() == PROXY_COMPID)
+        assert min(scan.distances) == 200  # the trunk east, 2.5 - 0.5 m
+        seen = [m.get_type() for m in received(comp, 1.0)]
+        assert "SIM_STATE" not in seen and "COMMAND_ACK" not in seen
+        assert proxy.alive() and ap.alive()
+    rec = json.loads(record.read_text())
+    assert rec["summary"]["position_source"] == "SIM_STATE"
+    assert rec["summary"]["samples"] > 20
     assert "Traceback" not in proxy.log_text() + ap.log_text()

@@ -28,13 +28,15 @@ BIN = Path(sys.executable).parent
 STANDIN_BOOT_S = 5.0  # the stand-in's ArduPilot boot shortened: boot is not what is compared
 _instances = itertools.count(1)  # ArduCopter -I N: each run its own ports
 # The least body-to-trunk clearance (ground truth) a preset flight at our defaults must keep.
-# ArduCopter SITL tracks the plan (0.51-0.65 m in every flight on record). PX4 SITL's estimate
+# ArduCopter SITL tracks the plan (0.41-0.65 m in every flight on record). PX4 SITL's estimate
 # strays from what its velocity integrates to (docs/firmware-differences.md row 13) by more
 # than the planner's 0.10 m drift margin covers: its flights through forest_a / forest_c came
-# 0.07-0.54 m close (0.18, 0.19, 0.16 and 0.07 m in four of them), and the proxy judges PX4 by
-# that estimate (0.12-0.22 m from the truth), so it is held to 0.05 m, as the stand-in that
-# emulates the drift is (docs/results.md "PX4's clearance is a spread").
+# 0.07-0.54 m close when the proxy placed them by that estimate, 0.28-0.50 m in three flights
+# placed by the SIH truth (row 25); PX4 is held to 0.05 m, as the stand-in that emulates the
+# drift is (docs/results.md "PX4's clearance is a spread").
 MIN_CLEARANCE_M = {"arducopter": 0.2, "px4": 0.05}
+# What the proxy places a SITL vehicle by (sim_bridge.mavlink.truth): its simulated state.
+TRUTH_SOURCE = {"arducopter": "SIM_STATE", "px4": "HIL_STATE_QUATERNION"}
 
 
 @dataclass
@@ -51,6 +53,7 @@ class SitlFlight:
 
     @property
     def ground_truth(self) -> dict[str, Any]:
+        """The record's summary: on SITL, placed by the firmware's own truth (TRUTH_SOURCE)."""
         return self.record["summary"]
 
     def row(self) -> dict[str, Any]:
@@ -63,7 +66,9 @@ class SitlFlight:
                 "path_length_m": s.get("path_length_m"),
                 "daemon_min_clearance_m": s.get("min_clearance_m"),
                 "truth_min_clearance_m": g.get("min_clearance_m"),
-                "collisions": g.get("collisions")}
+                "collisions": g.get("collisions"),
+                "position_source": g.get("position_source"),
+                "estimate_error_m": g.get("estimate_error_m")}
 
     def tail(self) -> str:
         err = self.workdir / "companion.err"

@@ -1,11 +1,11 @@
 """The daemon flies real firmware through the preset forests (``make test-sitl``), and the
 same flights on the stand-in as the reference beside them.
 
-Judged by the ground truth (the proxy's: the firmware's own positions against the true
-trunks; scp-sim's own record on the stand-in): reached, no collision, at least
-``MIN_CLEARANCE_M`` between the vehicle's body and any trunk (ArduCopter 0.2 m, PX4 0.05 m, on
-the firmware and its stand-in alike), and the daemon's own clearance figure within 0.1 m of
-the truth.
+Judged by the ground truth (the proxy's: where the SITL says its simulated vehicle is,
+HIL_STATE_QUATERNION / SIM_STATE, against the trunks; scp-sim's own record on the
+stand-in): reached, no collision, at least ``MIN_CLEARANCE_M`` between the vehicle's body
+and any trunk (ArduCopter 0.2 m, PX4 0.05 m, on the firmware and its stand-in alike), and
+the daemon's own clearance figure within 0.1 m of the truth.
 """
 
 import json
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.harness import MIN_CLEARANCE_M, fly, fly_standin
+from tests.sitl.harness import MIN_CLEARANCE_M, TRUTH_SOURCE, fly, fly_standin
 from tests.sitl.run_all import RESULTS_ENV
 
 CLEARANCE_AGREEMENT_M = 0.1
@@ -40,6 +40,8 @@ def test_daemon_flies_through_forest(tmp_path, target, kind, world, guid_timeout
     expected = ("COM_OF_LOSS_T", 1.0) if kind == "px4" else ("GUID_TIMEOUT", row["guid_timeout_s"])
     assert f.link_loss_param() == expected, f.tail()
     truth = f.ground_truth
+    if target == "sitl":  # the proxy placed the vehicle by the firmware's simulated state
+        assert truth["position_source"] == TRUTH_SOURCE[kind], row
     assert truth["collisions"] == 0, row
     assert truth["min_clearance_m"] >= MIN_CLEARANCE_M[kind], row
     gap_m = abs(f.summary["min_clearance_m"] - truth["min_clearance_m"])
