@@ -276,8 +276,8 @@ class Proxy:
                 self.estimate_error_m.append(float(np.hypot(*(pos - self.truth.pos_ned_m)[:2])))
             else:
                 self._take(now_s, Pose(pos, vel, self.yaw_rad or 0.0), "estimate")
-        elif kind == "GPS_GLOBAL_ORIGIN":
-            self.origin = Origin.from_msg(msg)
+        elif kind == "GPS_GLOBAL_ORIGIN":  # an unset one (zeros) does not undo a set one
+            self.origin = Origin.from_msg(msg) or self.origin
         elif self.origin is not None and kind == self._truth_name():
             pose = truth_pose(msg, self.origin, self.autopilot_type)
             if pose is not None:

@@ -107,6 +107,7 @@ def test_the_proxy_places_the_vehicle_by_the_truth(autopilot, truth_msg):
     assert (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) in asked
     assert all(m.get_srcComponent() == 158 for m in ap.sent)
     ap.inbox += [decoded(estimate(0.0, 0.0)), decoded(ORIGIN),
+                 decoded(lambda m: m.gps_global_origin_encode(0, 0, 0, 0)),
                  decoded(lambda m: m.command_ack_encode(511, 0, 0, 0, 1, 158))]
     proxy.step_once(0.1)
     assert proxy.record.meta["position_source"] == "estimate"
@@ -122,6 +123,7 @@ def test_the_proxy_places_the_vehicle_by_the_truth(autopilot, truth_msg):
     kinds = [m.get_type() for m in comp.sent if m.get_srcComponent() == 1]
     assert "HIL_STATE_QUATERNION" not in kinds and "SIM_STATE" not in kinds
     assert "COMMAND_ACK" not in kinds and kinds.count("LOCAL_POSITION_NED") == 2
+    assert kinds.count("GPS_GLOBAL_ORIGIN") == 2
     assert proxy.kept_back == 2
     # no truth for longer than truth_stale_s: the estimate again, and the proxy asks again
     ap.sent.clear()
