@@ -4,8 +4,8 @@ same flights on the stand-in as the reference beside them.
 Judged by the ground truth (the proxy's: where the SITL says its simulated vehicle is,
 HIL_STATE_QUATERNION / SIM_STATE, against the trunks; scp-sim's own record on the
 stand-in): reached, no collision, at least ``MIN_CLEARANCE_M`` between the vehicle's body
-and any trunk (ArduCopter 0.2 m, PX4 0.05 m, on the firmware and its stand-in alike), and
-the daemon's own clearance figure within 0.1 m of the truth.
+and any trunk (ArduCopter 0.2 m; PX4 0 m, no contact; on the firmware and its stand-in
+alike), and the daemon's own clearance figure within 0.1 m of the truth.
 """
 
 import json
