@@ -178,6 +178,18 @@ class MppiPlanner:
             return np.zeros_like(self._mean)
         return self._theta_of(loop.brake_controls(self._T, state.vel_ned_m_s, state.loop))
 
+    def _retreat_theta(self, state: PlannerState, distances: ObstacleDistance,
+                       stop_theta: np.ndarray) -> np.ndarray:
+        """The stop plus a constant horizontal move at ``retreat_speed_m_s`` up the distance
+        gradient at the vehicle (P, 3); the stop itself where the gradient is flat."""
+        _, grad = distances.distance_and_gradient(state.pos_ned_m[None, :])
+        away = np.array([grad[0, 0], grad[0, 1], 0.0])
+        norm = float(np.hypot(away[0], away[1]))
+        if not (np.isfinite(norm) and norm > 1e-6):
+            return stop_theta
+        move = away * (self.config.mppi.retreat_speed_m_s / norm)
+        return stop_theta + self._theta_of(np.tile(move, (self._T, 1)))
+
     def _transport(self, ctx: StepContext, samples: Samples) -> Samples:
         """Hook between scoring and weighting; vanilla MPPI keeps the samples as drawn."""
         return samples
@@ -201,6 +213,8 @@ class MppiPlanner:
         noise = scaled_normal(self._rng, self._K, self._sigma)  # (K, P, 3)
         if self.config.mppi.brake_sample:
             noise[-1] = ctx.stop_theta - self._mean
+        if self.config.mppi.retreat_sample:
+            noise[-2] = self._retreat_theta(state, distances, ctx.stop_theta) - self._mean
         samples = self._transport(ctx, self._evaluate(ctx, noise))
         w = softmax_weights(samples.cost, self.config.mppi.temperature)
         step = np.tensordot(w, samples.noise, axes=1)  # (P, 3)

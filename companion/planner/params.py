@@ -228,6 +228,11 @@ class MppiParams:
     Wagener et al. 2019, DMD-MPC): with K = 50 and near-argmin weights the full step jumps to
     one sample per planner step, and 0.3 cut the RMS jerk of the command about 4x with no loss
     of success.
+    ``retreat_sample`` (off by default; measured in docs/results.md) makes the last but one
+    sample the stop plus a constant ``retreat_speed_m_s`` up the distance gradient at the
+    vehicle, away from the nearest sensed obstacle, so a way out exists whenever backing off
+    is one: next to a trunk on a lagging loop every sample, the stop among them, can lie inside
+    the collision distance, and the collision cost then picks the quickest crossing.
     """
 
     num_samples: int = 50  # K
@@ -236,11 +241,14 @@ class MppiParams:
     project_samples: bool = True  # each sampled control (point) into the ball |u| <= u_max
     brake_sample: bool = True  # the last of the K samples is theta = 0 (stop)
     update_rate: float = 0.3  # gamma in theta += gamma * w @ dU; 1 = the paper
+    retreat_sample: bool = False  # sample K-2: the stop plus a move away from the nearest hit
+    retreat_speed_m_s: float = 0.5  # m/s of the retreat sample's move away
 
     def __post_init__(self) -> None:
         _integer("mppi.num_samples", self.num_samples, 1, 100_000)
         _positive("mppi.temperature", self.temperature)
-        for name in ("project_samples", "brake_sample"):
+        _positive("mppi.retreat_speed_m_s", self.retreat_speed_m_s)
+        for name in ("project_samples", "brake_sample", "retreat_sample"):
             if not isinstance(getattr(self, name), bool):
                 raise PlannerError(
                     f"mppi.{name} must be true or false, got {getattr(self, name)!r}"
@@ -249,6 +257,12 @@ class MppiParams:
             raise PlannerError(
                 "mppi.num_samples must be >= 2 with mppi.brake_sample (the last sample is the "
                 f"stop), got {self.num_samples}"
+            )
+        if self.retreat_sample and (not self.brake_sample or self.num_samples < 3):
+            raise PlannerError(
+                "mppi.retreat_sample needs mppi.brake_sample and mppi.num_samples >= 3 (the "
+                f"last two samples are the stop and the retreat), got brake_sample="
+                f"{self.brake_sample}, num_samples={self.num_samples}"
             )
         _positive("mppi.update_rate", self.update_rate)
         _at_most("mppi.update_rate", self.update_rate, 1.0)

@@ -65,6 +65,8 @@ class ScpSvgdPlanner(ScpPlanner):
                                  np.ascontiguousarray(grad_logp))
             if self.config.mppi.brake_sample:
                 phi[-1] = 0.0  # the stop sample stays the stop (it still repels the others)
+            if self.config.mppi.retreat_sample:
+                phi[-2] = 0.0  # and the retreat the retreat
             samples = self._evaluate(ctx, samples.noise + svgd.step_size * phi.reshape(K, -1, 3))
         return samples
 

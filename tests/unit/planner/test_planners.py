@@ -259,3 +259,34 @@ def test_non_finite_samples_raise_a_planner_error_and_reset(rng):
     with pytest.raises(PlannerError, match="non-finite"):
         planner.plan(PlannerState(START, np.zeros(3)), GOAL, CylinderDistance(TREES))
     assert np.all(planner._mean == 0.0)
+
+
+NEAR_TRUNK = CylinderDistance(np.array([[0.0, 0.8, 0.5]]))  # surface 0.3 m east of START
+
+
+def test_retreat_sample_backs_away_from_the_nearest_obstacle(seed):
+    """Inside the collision distance of a trunk to the east, hovering: the stop stays inside
+    for the whole horizon, the retreat (sample K - 2) moves west and leaves it, and SVGD
+    leaves it where it was put."""
+    config = PlannerConfig(kind="scp_svgd").with_changes(
+        mppi={"retreat_sample": True}, cost={"goal_metric": "euclidean"})
+    planner = make_planner(config, np.random.default_rng(seed))
+    state = PlannerState(START, np.zeros(3))
+    result = planner.plan(state, GOAL, NEAR_TRUNK)
+    collision_m = planner.cost_params.collision_distance_m
+    d = NEAR_TRUNK.distance(result.samples_path_ned_m[:, 1:])  # (K, T)
+    assert np.all(d[-1] <= collision_m)  # the stop never gets out
+    retreat = result.samples_path_ned_m[-2]
+    assert retreat[-1, 1] - START[1] < -1.0 and abs(retreat[-1, 0] - START[0]) < 0.1
+    assert d[-2, -1] > collision_m and np.count_nonzero(d[-2] <= collision_m) < 40
+    expected = (planner._dynamics.origin(state.pos_ned_m, state.vel_ned_m_s)
+                + planner.rollout_matrix @ planner._retreat_theta(
+                    state, NEAR_TRUNK, planner._stop_theta(state)))
+    np.testing.assert_allclose(retreat, expected, atol=1e-9)
+
+
+def test_retreat_sample_needs_the_stop_sample():
+    with pytest.raises(PlannerError, match=r"mppi\.retreat_sample needs"):
+        PlannerConfig.from_dict({"mppi": {"retreat_sample": True, "brake_sample": False}})
+    with pytest.raises(PlannerError, match=r"mppi\.retreat_speed_m_s"):
+        PlannerConfig.from_dict({"mppi": {"retreat_speed_m_s": 0.0}})
