@@ -3,21 +3,40 @@ EKF_STATUS_REPORT say so as the firmware does; the odometry keeps coming) (slow)
 
 For 4 s: the daemon brakes (``position_invalid``) instead of flying on a dead-reckoned
 position (no hold request: a hold mode holds the position that is gone), starts its descent
-3 s in and flies on to the goal once the GPS is back. For good: it descends and lands, and
+3 s in and flies on to the goal once the GPS is back (at 2.5 m: the descent lasts until the
+next GPS_RAW_INT after the window, 1.0-1.3 s, and the fitted PX4 vehicle sinks 0.6-1.0 m in
+it; from sim.yaml's 1.5 m, five local runs came down to 0.52-0.93 m and one CI run's PX4
+flight touched down as the GPS came back, exit 10 landed). For good: it descends and lands, and
 LAND disarms the vehicle on the ground."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+import yaml
 
-from tests.integration.test_e2e_flights import Flight
+from tests.integration.test_e2e_flights import REPO, Flight
+
+ALT_M = 2.5
+
+
+def _config_at(tmp_path, alt_m: float):
+    """configs/sim.yaml flown at alt_m (take-off and goal)."""
+    config = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
+    config["supervisor"]["takeoff_alt_m"] = alt_m
+    config["goal"]["alt_m"] = alt_m
+    path = tmp_path / "mission.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_gps_loss_brakes_holds_and_resumes(tmp_path, autopilot):
-    f = Flight(tmp_path, autopilot, sim_args=("--gps-loss", "12:4"))
+    f = Flight(tmp_path, autopilot, goal=f"18,0,{ALT_M}", sim_args=("--gps-loss", "12:4"),
+               config=_config_at(tmp_path, ALT_M))
     rc = f.wait(180)
     log = f.flight_log()
     rec = f.sim_record()
@@ -33,11 +52,14 @@ def test_gps_loss_brakes_holds_and_resumes(tmp_path, autopilot):
     sent = [(r["source"], np.linalg.norm(r["vel_ned_m_s"][:2])) for r in log
             if r["kind"] == "setpoint" and lost[0] <= r["t"] < back[0]]
     seq = [(s, r.split()[0]) for _, s, r in states]
+    traj = json.loads(f.record.read_text())["trajectory"]
+    airborne = [-z for t, (_, _, z) in zip(traj["time_s"], traj["pos_ned_m"], strict=True)
+                if 12.0 < t < 22.0]
     print(f"FAULT gps_loss_{autopilot}: rc {rc}, states {seq}, "
           f"braked/held {back[0] - lost[0]:.1f} s, setpoints in it {len(sent)} "
           f"{sorted({s for s, _ in sent})} max {max((v for _, v in sent), default=0.0):.2f} "
           f"m/s, collisions {rec['collisions']}, truth clearance "
-          f"{rec['min_clearance_m']:.2f} m")
+          f"{rec['min_clearance_m']:.2f} m, lowest {min(airborne):.2f} m after the loss")
     assert rc == 0, f.tail()
     assert rec["collisions"] == 0
     assert not any(s == "HOLDING" for t, s, _ in states if lost[0] <= t < back[0])
