@@ -4,9 +4,9 @@ EKF_STATUS_REPORT say so as the firmware does; the odometry keeps coming) (slow)
 For 4 s: the daemon brakes (``position_invalid``) instead of flying on a dead-reckoned
 position (no hold request: a hold mode holds the position that is gone), starts its descent
 3 s in and flies on to the goal once the GPS is back (at 2.5 m: the descent lasts until the
-next GPS_RAW_INT after the window, 1.0-1.3 s, and the fitted PX4 vehicle sinks 0.6-1.0 m in
-it; from sim.yaml's 1.5 m, five local runs came down to 0.52-0.93 m and one CI run's PX4
-flight touched down as the GPS came back, exit 10 landed). For good: it descends and lands, and
+next GPS_RAW_INT after the window, 1.0-1.3 s; the fitted PX4 vehicle came down to 1.34-1.48 m
+in two runs. From sim.yaml's 1.5 m, five local runs came down to 0.52-0.93 m and one CI run's
+PX4 flight touched down as the GPS came back, exit 10 landed). For good: it descends and lands, and
 LAND disarms the vehicle on the ground."""
 
 from __future__ import annotations
