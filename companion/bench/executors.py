@@ -16,7 +16,6 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 from companion import THREAD_ENV
@@ -70,21 +69,29 @@ def run_all(fn: Callable[[Any], Any], jobs: Sequence[Any], *, executor: str = "p
 
 def _run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], workers: int,
               done: Callable[[int, Any], None]) -> None:
+    """The jobs on ``workers`` spawned processes, submitted in ``order``. Leaving early (a
+    flight's exception, Ctrl-C, or SIGTERM turned into SystemExit by ``scp-bench``) kills the
+    workers at once: a flight in progress would otherwise run on for minutes, orphaned."""
     saved = {n: os.environ.get(n) for n in THREAD_ENV}
     single_thread_numpy()  # inherited by the spawned workers before they import numpy
     try:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                 initializer=single_thread_numpy) as pool:
-            futures = {pool.submit(fn, jobs[i]): i for i in order}
-            for fut in as_completed(futures):
-                done(futures[fut], fut.result())
+        with ctx.Pool(workers, initializer=single_thread_numpy) as pool:  # exit: terminate()
+            tasks = [(fn, i, jobs[i]) for i in order]
+            for i, result in pool.imap_unordered(_indexed, tasks):
+                done(i, result)
     finally:
         for n, v in saved.items():
             if v is None:
                 os.environ.pop(n, None)
             else:
                 os.environ[n] = v
+
+
+def _indexed(task: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
+    """(index, fn(job)) for a pool worker: imap_unordered gives results back as they finish."""
+    fn, i, job = task
+    return i, fn(job)
 
 
 def _run_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], workers: int,

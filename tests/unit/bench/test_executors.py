@@ -5,7 +5,11 @@ import argparse
 import csv
 import importlib.util
 import os
+import signal
+import subprocess
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,3 +135,90 @@ def test_same_seed_same_flights_on_a_local_two_cpu_ray_cluster(tmp_path):
         assert marker.exists()
     finally:
         ray.shutdown()
+
+
+def _children(pid):
+    """The pids whose parent is pid (from /proc)."""
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def sleep_forever(_job):
+    """A flight that never ends (for the pool's SIGTERM test)."""
+    time.sleep(600)
+
+
+REPO = Path(__file__).resolve().parents[3]
+NEEDS_PROC = pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find workers")
+
+
+@NEEDS_PROC
+def test_sigterm_terminates_the_pool_workers_mid_flight():
+    # the old ProcessPoolExecutor waited for running jobs on the way out: forever here
+    code = ("import signal; from companion.cli.bench import _exit_on_sigterm; "
+            "signal.signal(signal.SIGTERM, _exit_on_sigterm); "
+            "from companion.bench import executors; "
+            "from tests.unit.bench.test_executors import sleep_forever; "
+            "executors.run_all(sleep_forever, [1, 2], workers=2)")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:  # tracker + 2
+            time.sleep(0.2)
+        workers = _children(proc.pid)
+        assert len(workers) >= 3, workers
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(20) == 128 + signal.SIGTERM
+        deadline = time.monotonic() + 10.0
+        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [p for p in workers if _alive(p)]
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stderr.close()
+
+
+@NEEDS_PROC
+def test_sigterm_stops_the_table_and_its_workers(tmp_path):
+    # kill / systemd / a CI timeout send SIGTERM to scp-bench alone: its pool's workers must
+    # go with it, not fly their flights on for minutes
+    bench = Path(sys.executable).parent / "scp-bench"
+    proc = subprocess.Popen([str(bench), "table", "--worlds", "forest_a", "--methods",
+                             "scp_mppi_k50", "--trials", "4", "--jobs", "2", "--no-figures",
+                             "--out", str(tmp_path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:  # tracker + 2
+            time.sleep(0.2)
+        workers = _children(proc.pid)
+        assert len(workers) >= 3, workers
+        time.sleep(2.0)  # the workers are flying
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(20) == 128 + signal.SIGTERM
+        deadline = time.monotonic() + 10.0
+        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [p for p in workers if _alive(p)]
+        assert "Traceback" not in proc.stderr.read().decode()
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stderr.close()
