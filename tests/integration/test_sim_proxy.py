@@ -26,21 +26,29 @@ def received(conn, seconds: float) -> list:
     return out
 
 
+def proxied(tmp_path, autopilot_world, proxy_world, autopilot):
+    """(companion connection, record path, proxy, autopilot): an scp-sim autopilot in
+    ``autopilot_world`` behind ``scp-sim proxy`` casting scans from ``proxy_world``, both
+    started (the proxy first), to be used as context managers that stop them."""
+    p_ap, p_comp = free_udp_port(), free_udp_port()
+    record = tmp_path / "proxy.json"
+    ap_args = ["--world", str(autopilot_world), "--autopilot", autopilot, "--connect",
+               f"udpout:127.0.0.1:{p_ap}", "--boot-time", "0.5"]
+    px_args = ["proxy", "--world", str(proxy_world), "--autopilot-url",
+               f"udpin:127.0.0.1:{p_ap}", "--companion-url", f"udpout:127.0.0.1:{p_comp}",
+               "--record", str(record)]
+    return (client(p_comp), record, SimProcess(px_args, tmp_path / "proxy.log"),
+            SimProcess(ap_args, tmp_path / "ap.log"))
+
+
 def test_proxy_forwards_and_adds_forest_scans(tmp_path):
     empty = tmp_path / "empty.yaml"
     empty.write_text("name: empty\ncylinders: []\nstart: [0.0, 0.0, 1.5]\ngoal: [18.0, 0.0, 1.5]\n")
     forest = tmp_path / "ring.yaml"  # one trunk 3 m ahead (north) of the start, one 2 m east
     forest.write_text("name: ring\ncylinders:\n  - [3.5, 0.0, 0.5]\n  - [0.0, 2.5, 0.5]\n"
                       "start: [0.0, 0.0, 1.5]\ngoal: [0.0, -10.0, 1.5]\n")
-    p_ap, p_comp = free_udp_port(), free_udp_port()
-    record = tmp_path / "proxy.json"
-    comp = client(p_comp)
-    ap_args = ["--world", str(empty), "--autopilot", "px4", "--connect",
-               f"udpout:127.0.0.1:{p_ap}", "--boot-time", "0.5"]
-    px_args = ["proxy", "--world", str(forest), "--autopilot-url", f"udpin:127.0.0.1:{p_ap}",
-               "--companion-url", f"udpout:127.0.0.1:{p_comp}", "--record", str(record)]
-    with SimProcess(px_args, tmp_path / "proxy.log") as proxy, \
-            SimProcess(ap_args, tmp_path / "ap.log") as ap:
+    comp, record, proxy, ap = proxied(tmp_path, empty, forest, "px4")
+    with proxy, ap:
         hb = wait_msg(comp, "HEARTBEAT", 8.0, lambda m: m.get_srcComponent() == 1)
         assert hb.autopilot == 12 and hb.get_srcSystem() == 1
         # the autopilot's own (empty-world) scan is forwarded unchanged: nothing anywhere
@@ -77,15 +85,8 @@ def test_proxy_places_an_ardupilot_by_sim_state(tmp_path):
     forest = tmp_path / "one.yaml"
     forest.write_text("name: one\ncylinders:\n  - [0.0, 2.5, 0.5]\n"
                       "start: [0.0, 0.0, 1.5]\ngoal: [10.0, 0.0, 1.5]\n")
-    p_ap, p_comp = free_udp_port(), free_udp_port()
-    record = tmp_path / "proxy.json"
-    comp = client(p_comp)
-    ap_args = ["--world", str(forest), "--autopilot", "ardupilot", "--connect",
-               f"udpout:127.0.0.1:{p_ap}", "--boot-time", "0.5"]
-    px_args = ["proxy", "--world", str(forest), "--autopilot-url", f"udpin:127.0.0.1:{p_ap}",
-               "--companion-url", f"udpout:127.0.0.1:{p_comp}", "--record", str(record)]
-    with SimProcess(px_args, tmp_path / "proxy.log") as proxy, \
-            SimProcess(ap_args, tmp_path / "ap.log") as ap:
+    comp, record, proxy, ap = proxied(tmp_path, forest, forest, "ardupilot")
+    with proxy, ap:
         wait_msg(comp, "HEARTBEAT", 8.0, lambda m: m.get_srcComponent() == 1)
         scan = wait_msg(comp, "OBSTACLE_DISTANCE", 5.0,
                         lambda m: m.get_srcComponent() == PROXY_COMPID)
