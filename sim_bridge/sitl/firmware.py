@@ -28,7 +28,9 @@ import contextlib
 import ctypes
 import fcntl
 import logging
+import math
 import os
+import re
 import shutil
 import signal
 import socket
@@ -244,16 +246,36 @@ def _px4_command(sitl: Path, workdir: Path) -> tuple[list[str], Path]:
 
 def _px4_param_set(client_dir: Path, name: str, value: float, proc: subprocess.Popen,
                    timeout_s: float = 20.0) -> None:
-    """``px4-param set NAME VALUE`` through PX4's shell client, retried while PX4 starts."""
+    """``px4-param set NAME VALUE`` through PX4's shell client, retried while PX4 starts. PX4
+    prints ``curr: ... -> new: ...`` only for a change, nothing (rc 0) when the parameter
+    already holds the value (measured on its SITL), so silence is checked with ``show``."""
     deadline = time.monotonic() + timeout_s
     while True:
         out = subprocess.run([str(client_dir / "px4-param"), "set", name, f"{value:g}"],
                              capture_output=True, text=True, timeout=10.0)
-        if out.returncode == 0 and "new:" in out.stdout:
+        if out.returncode == 0 and ("new:" in out.stdout or _px4_holds(client_dir, name, value)):
             return
         if proc.poll() is not None or time.monotonic() > deadline:
             raise FirmwareError(f"PX4 parameter {name} not set: {out.stdout}{out.stderr}")
         time.sleep(0.2)
+
+
+def _px4_holds(client_dir: Path, name: str, value: float) -> bool:
+    """True when PX4 shows ``name`` at ``value`` (to the 4 decimals it prints)."""
+    shown = _px4_param_value(client_dir, name)
+    return shown is not None and math.isclose(shown, value, rel_tol=1e-6, abs_tol=5e-5)
+
+
+def _px4_param_value(client_dir: Path, name: str) -> float | None:
+    """The value ``px4-param show NAME`` prints (``x * NAME [51,1455] : 100000.0000``), or
+    None when it prints none."""
+    out = subprocess.run([str(client_dir / "px4-param"), "show", name], capture_output=True,
+                         text=True, timeout=10.0)
+    found = re.search(rf"\b{re.escape(name)} \[[^]]*\] : (\S+)", out.stdout)
+    try:
+        return float(found.group(1)) if found else None
+    except ValueError:
+        return None
 
 
 def start_px4(workdir: Path, sitl_dir: Path | None = None,

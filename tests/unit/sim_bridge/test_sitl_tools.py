@@ -51,6 +51,31 @@ def test_px4_gets_a_bin_of_links_when_the_shared_links_are_plain_files(tmp_path)
     assert (work / "bin" / "px4-alias.sh").resolve() == sitl / "px4" / "bin" / "px4-alias.sh"
 
 
+class _Running:
+    """A firmware process that stays up (poll() is None)."""
+
+    def poll(self):
+        return None
+
+
+def _px4_param_client(bin_dir, shown: str):
+    """A px4-param that, as PX4 SITL's does, prints nothing for a ``set`` to the value the
+    parameter holds and ``shown`` for ``show``."""
+    bin_dir.mkdir(parents=True, exist_ok=True)
+    client = bin_dir / "px4-param"
+    client.write_text("#!/bin/sh\n"
+                      f'if [ "$1" = show ]; then echo "x * $2 [51,1455] : {shown}"; fi\n')
+    client.chmod(0o755)
+    return bin_dir
+
+
+def test_px4_parameter_already_at_its_value_counts_as_set(tmp_path):
+    client = _px4_param_client(tmp_path / "bin", "100000.0000")
+    fw._px4_param_set(client, "SIM_BAT_DRAIN", 100000.0, _Running(), timeout_s=5.0)
+    with pytest.raises(fw.FirmwareError, match="SIM_BAT_DRAIN not set"):
+        fw._px4_param_set(client, "SIM_BAT_DRAIN", 3600.0, _Running(), timeout_s=0.3)
+
+
 def test_step_program_repeats_and_its_csv_round_trips(tmp_path):
     program = steps.repeated(steps.default_program(), 2)
     names = [s.name for s in program]
