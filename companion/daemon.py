@@ -83,6 +83,7 @@ EXIT_CODES: dict[str, int] = {
     "disarmed": 9,
     "landed": 10,
     "planner_hung": 11,
+    "no_progress": 12,
     "mission_rejected": 2,
 }
 

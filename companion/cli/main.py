@@ -4,7 +4,9 @@ Exit codes of ``run``: 0 goal (the last waypoint) reached; 1 internal error; 2 b
 config (or a waypoint the daemon refused at start, e.g. beyond the geofence);
 3 --timeout-s elapsed; 4 the pilot took over; 5 link lost (not re-engaged);
 6 geofence; 7 the autopilot could not be armed, taken off or engaged; 8 SIGINT/SIGTERM;
-9 the vehicle disarmed while we flew (crash, kill switch); 10 it landed under us.
+9 the vehicle disarmed while we flew (crash, kill switch); 10 it landed under us;
+11 the planner hung; 12 no progress toward the waypoint for
+``supervisor.no_progress_s`` (released into the autopilot's hold).
 """
 
 from __future__ import annotations

@@ -20,7 +20,8 @@ is testable with hand-made observations.
     engaged state -> PILOT (mode taken away:
     position_lost when the position was invalid, the autopilot's failsafe), LINK_LOST or
     DISARMED (the vehicle disarmed or landed under us: crash, kill switch); FLYING ->
-    GEOFENCE.
+    GEOFENCE; FLYING / GUARD -> NO_PROGRESS (no_progress_s without getting no_progress_m
+    closer to the current waypoint: a goal the planner cannot reach, hovered at).
     WAIT_DATA also waits until every waypoint is placed (lat/lon ones need HOME_POSITION)
     and fails (mission_rejected) if one cannot be flown. Terminal states carry an exit
     reason. Once engaged, the supervisor never arms again.
@@ -71,6 +72,7 @@ class State(enum.Enum):
     PILOT = "PILOT"
     LINK_LOST = "LINK_LOST"
     GEOFENCE = "GEOFENCE"
+    NO_PROGRESS = "NO_PROGRESS"
     DISARMED = "DISARMED"
     FAILED = "FAILED"
 
@@ -112,7 +114,8 @@ ENGAGED = frozenset(
      State.HOLDING}
 )
 TERMINAL = frozenset(
-    {State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENCE, State.DISARMED, State.FAILED}
+    {State.ARRIVED, State.PILOT, State.LINK_LOST, State.GEOFENCE, State.NO_PROGRESS,
+     State.DISARMED, State.FAILED}
 )
 # Modes that are ours while we PRESTREAM / ENGAGE: the offboard mode we ask for, the hold we
 # asked for (or PX4's hold after AUTO.TAKEOFF), PX4's AUTO.TAKEOFF itself. Anything else is
@@ -190,6 +193,17 @@ class SupervisorParams:
     )
     arrive_radius_m: float = bounded(
         0.5, lo=0.0, hi=100.0, lo_open=True, doc="goal reached within this distance"
+    )
+    no_progress_s: float = bounded(
+        90.0, lo=0.0, hi=3600.0,
+        doc="give up (NO_PROGRESS: zero velocity, released into the autopilot's hold, exit "
+        "12) after flying this long without getting no_progress_m closer to the current "
+        "waypoint; the clock restarts after braking, holding or a new waypoint. 0: never "
+        "(hover on until --timeout-s, the pilot or the battery failsafe)",
+    )
+    no_progress_m: float = bounded(
+        0.5, lo=0.0, hi=100.0, lo_open=True,
+        doc="what counts as progress for no_progress_s: this much closer to the waypoint",
     )
     on_arrival: Literal["hold", "land", "return"] = documented(
         "hold", "at the goal (the last waypoint): hold, land, or return: fly back with "
@@ -295,6 +309,8 @@ class Supervisor:
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
         self.limits = params.limits  # in effect: link_loss_coast_s at least the autopilot's
         self._link_lost_s: float | None = None
+        # (waypoint, distance to it, since when) at the last progress toward it
+        self._progress: tuple[tuple[float, ...], float, float] | None = None
 
     def use_autopilot(self, prestream_s: float, link_loss_coast_s: float = 0.0) -> None:
         """Wire in what the autopilot needs, once its kind is known (params stay as configured):
@@ -321,6 +337,8 @@ class Supervisor:
         log.warning("supervisor from=%s to=%s %s", self.state.value, to.value, full)
         self.state = to
         self._has_engaged = self._has_engaged or to in ENGAGED
+        if to not in (State.FLYING, State.GUARD):
+            self._progress = None  # braking / holding is no failure to progress
         if to not in (State.PRESTREAM, State.ENGAGING):
             self._engage_modes = _ENGAGE_MODES
         self._entered_s = obs.now_s
@@ -634,8 +652,28 @@ class Supervisor:
                 return self._terminal(obs)
         return None
 
+    def _no_progress(self, obs: Observation) -> Setpoint | None:
+        """NO_PROGRESS once no_progress_s went by without no_progress_m of progress toward
+        the current waypoint, else None (FLYING and GUARD)."""
+        wait_s = self.params.no_progress_s
+        dist = self._goal_distance_m(obs)
+        if wait_s <= 0.0 or obs.goal_ned_m is None or not math.isfinite(dist):
+            return None
+        goal = tuple(float(v) for v in obs.goal_ned_m)
+        last = self._progress
+        if last is None or last[0] != goal or dist <= last[1] - self.params.no_progress_m:
+            self._progress = (goal, dist, obs.now_s)
+            return None
+        if obs.now_s - last[2] < wait_s:
+            return None
+        self._fail(obs, State.NO_PROGRESS, "no_progress", goal_dist_m=f"{dist:.2f}",
+                   was_m=f"{last[1]:.2f}", for_s=f"{obs.now_s - last[2]:.1f}")
+        return self._terminal(obs)
+
     def _s_flying(self, obs: Observation) -> Setpoint:
         done = self._flight_checks(obs)
+        if done is None:
+            done = self._no_progress(obs)
         if done is not None:
             return done
         lim = self.limits
@@ -655,6 +693,8 @@ class Supervisor:
 
     def _s_guard(self, obs: Observation) -> Setpoint:
         done = self._flight_checks(obs)
+        if done is None:
+            done = self._no_progress(obs)
         if done is not None:
             return done
         stale = self._stale_data_reason(obs)
@@ -724,12 +764,12 @@ class Supervisor:
         return Setpoint.ZERO
 
     def _terminal(self, obs: Observation) -> Setpoint:
-        """Arrived / geofence: zero velocity while still ours (the daemon then releases);
-        link lost: zero velocity for ZERO_AFTER_LINK_LOSS_S anyway."""
+        """Arrived / geofence / no progress: zero velocity while still ours (the daemon then
+        releases); link lost: zero velocity for ZERO_AFTER_LINK_LOSS_S anyway."""
         if self.state is State.LINK_LOST:
             return self._zero_after_link_loss(obs)
         if (
-            self.state in (State.ARRIVED, State.GEOFENCE)
+            self.state in (State.ARRIVED, State.GEOFENCE, State.NO_PROGRESS)
             and obs.link_alive
             and obs.mode is Mode.OFFBOARD
         ):

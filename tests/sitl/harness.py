@@ -87,12 +87,15 @@ class SitlFlight:
 _PARAM_READ = re.compile(r"autopilot param (\w+)=([0-9.]+) s: a link loss coasts")
 
 
-def mission(tmp: Path, cost: dict | None = None) -> Path:
-    """configs/sim.yaml with ``cost`` (planner.cost keys) over the planner's defaults; the
-    firmware's GUID_TIMEOUT / COM_OF_LOSS_T the daemon reads from the firmware itself."""
+def mission(tmp: Path, cost: dict | None = None, supervisor: dict | None = None) -> Path:
+    """configs/sim.yaml with ``cost`` (planner.cost keys) over the planner's defaults and
+    ``supervisor`` keys over its supervisor section; the firmware's GUID_TIMEOUT /
+    COM_OF_LOSS_T the daemon reads from the firmware itself."""
     data = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
     if cost:
         data.setdefault("planner", {}).setdefault("cost", {}).update(cost)
+    if supervisor:
+        data.setdefault("supervisor", {}).update(supervisor)
     path = tmp / "mission.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -109,9 +112,9 @@ def start_firmware(kind: str, tmp: Path, guid_timeout_s: float | None = None,
 
 
 def _daemon_argv(tmp: Path, world: str, port: int, timeout_s: float,
-                 cost: dict | None = None) -> list[str]:
+                 cost: dict | None = None, supervisor: dict | None = None) -> list[str]:
     goal = load_world(world).goal
-    return [str(BIN / "scp-companion"), "run", "--config", str(mission(tmp, cost)),
+    return [str(BIN / "scp-companion"), "run", "--config", str(mission(tmp, cost, supervisor)),
             "--connect", f"udpin:127.0.0.1:{port}",
             "--goal", f"{goal[0]:g},{goal[1]:g},{goal[2]:g}", "--log-dir", str(tmp / "logs"),
             "--summary-json", str(tmp / "summary.json"), "--timeout-s", str(timeout_s)]
@@ -135,9 +138,11 @@ def _wait(daemon: subprocess.Popen, timeout_s: float) -> int:
 
 
 def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
-        timeout_s: float = 240.0, cost: dict | None = None) -> SitlFlight:
+        timeout_s: float = 240.0, cost: dict | None = None,
+        supervisor: dict | None = None) -> SitlFlight:
     """One flight on the firmware, from its boot to the daemon's exit (``world``: a preset's
-    name or a world file; ``cost``: planner.cost keys for the daemon's mission)."""
+    name or a world file; ``cost`` / ``supervisor``: planner.cost / supervisor keys for the
+    daemon's mission)."""
     procs: list[subprocess.Popen] = []
     logs = []
     firmware = start_firmware(kind, tmp, guid_timeout_s)
@@ -151,7 +156,8 @@ def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
             cwd=REPO, stdout=logs[-1], stderr=subprocess.STDOUT))
         logs.append((tmp / "companion.err").open("w"))
         logs.append((tmp / "companion.out").open("w"))
-        daemon = firmware.popen(_daemon_argv(tmp, world, daemon_port, timeout_s, cost),
+        daemon = firmware.popen(_daemon_argv(tmp, world, daemon_port, timeout_s, cost,
+                                             supervisor),
                                 cwd=REPO, stdout=logs[-1], stderr=logs[-2])
         procs.append(daemon)
         rc = _wait(daemon, timeout_s)

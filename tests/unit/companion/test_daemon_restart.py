@@ -6,7 +6,7 @@ from companion.daemon import EXIT_CODES
 
 UNIT = Path(__file__).resolve().parents[3] / "systemd" / "scp-companion.service"
 DELIBERATE = ("pilot_takeover", "link_lost", "geofence", "not_armable", "arm_refused",
-              "takeoff_timeout", "engage_refused", "disarmed", "landed")
+              "takeoff_timeout", "engage_refused", "disarmed", "landed", "no_progress")
 
 
 def unit_values(key: str) -> list[str]:

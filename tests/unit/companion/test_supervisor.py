@@ -221,6 +221,50 @@ def test_geofence_stops():
     assert d.setpoint is Setpoint.ZERO
 
 
+def _hover(sup, t0, t1, north_m=1.0, **kw):
+    """Steps every 0.5 s from t0 to t1 at north_m; the last Decision."""
+    for t in np.arange(t0, t1 + 1e-9, 0.5):
+        d = sup.step(obs(float(t), pos_ned_m=np.array([north_m, 0.0, -1.5]), **kw))
+        if d.state not in (State.FLYING, State.GUARD):
+            return d
+    return d
+
+
+def test_no_progress_toward_the_waypoint_gives_up_into_hold():
+    sup = flying(SupervisorParams(no_progress_s=20.0, no_progress_m=0.5))
+    d = _hover(sup, 0.5, 10.0, north_m=1.0)
+    d = _hover(sup, 10.5, 15.0, north_m=1.4)  # 0.4 m closer: not progress
+    assert d.state is State.FLYING
+    d = _hover(sup, 15.5, 20.5, north_m=1.4)
+    assert d.state is State.NO_PROGRESS and d.exit_reason == "no_progress"
+    assert d.setpoint is Setpoint.ZERO  # still ours: zero, then the daemon releases to hold
+    assert "goal_dist_m=18.60" in d.transition.reason and "was_m=19.00" in d.transition.reason
+    assert sup.step(obs(21.0, mode=Mode.HOLD)).setpoint is Setpoint.NONE
+
+
+def test_progress_a_new_waypoint_or_a_hold_restarts_the_no_progress_clock():
+    p = SupervisorParams(no_progress_s=20.0, no_progress_m=0.5)
+    sup = flying(p)
+    assert _hover(sup, 0.5, 15.0, north_m=1.0).state is State.FLYING
+    assert _hover(sup, 15.5, 34.0, north_m=1.6).state is State.FLYING  # 0.6 m closer at 15.5
+    d = _hover(sup, 34.5, 35.5, north_m=1.6)
+    assert d.state is State.NO_PROGRESS, d.transition
+    # the next waypoint starts its own clock
+    sup = flying(p)
+    _hover(sup, 0.5, 15.0, north_m=1.0)
+    assert _hover(sup, 15.5, 34.0, goal_ned_m=np.array([1.0, 20.0, -1.5])).state is State.FLYING
+    # stale data brakes: the time spent braking / holding is not counted
+    sup = flying(p)
+    _hover(sup, 0.5, 15.0)
+    assert sup.step(obs(15.5, scan_age_s=5.0)).state is State.BRAKING
+    assert sup.step(obs(16.0)).state is State.FLYING
+    assert _hover(sup, 16.5, 35.5).state is State.FLYING
+    assert _hover(sup, 36.0, 37.0).state is State.NO_PROGRESS
+    # 0 switches it off
+    sup = flying(replace(p, no_progress_s=0.0))
+    assert _hover(sup, 0.5, 300.0).state is State.FLYING
+
+
 def test_clearance_guard_backs_away_then_releases():
     p = SupervisorParams(limits=LimitParams(guard_clearance_m=0.5, guard_release_m=0.2,
                                             guard_speed_m_s=0.4))
