@@ -59,7 +59,12 @@ from companion.supervisor import (
     SystemdNotifier,
     clamp_velocity,
 )
-from companion.supervisor.capture import CaptureParams, capture_velocity, in_capture_zone
+from companion.supervisor.capture import (
+    CaptureParams,
+    capture_velocity,
+    hold_altitude,
+    in_capture_zone,
+)
 
 log = logging.getLogger(__name__)
 
@@ -551,8 +556,9 @@ class Daemon:
 
     def _goal_capture(self, pos: np.ndarray | None, plan_vel: np.ndarray,
                       now_s: float) -> np.ndarray:
-        """The plan's velocity, or near the final goal with a clear line to it the goal
-        capture's (companion.supervisor.capture: the rule every scp-bench row flies)."""
+        """The plan's velocity with the waypoint's altitude held, or near the final goal with a
+        clear line to it the goal capture's (companion.supervisor.capture: the rules every
+        scp-bench row flies)."""
         goal = self.goal_ned_m
         capture = None
         final = self.mission is None or self.mission.is_final
@@ -565,7 +571,7 @@ class Daemon:
             self._capturing = capture is not None
             log.info("goal capture %s goal_dist_m=%.2f", "on" if self._capturing else "off",
                      math.inf if goal is None or pos is None else float(np.linalg.norm(goal - pos)))
-        return plan_vel if capture is None else capture
+        return hold_altitude(plan_vel, pos, goal, self.capture) if capture is None else capture
 
     def observe(self, now_s: float) -> Observation:
         """The supervisor's view of the world right now."""

@@ -41,7 +41,12 @@ from companion.perception import (
 )
 from companion.planner import PlannerConfig, PlannerState, make_planner
 from companion.planner.loop import LoopObserver, LoopParams
-from companion.supervisor.capture import CaptureParams, capture_velocity, in_capture_zone
+from companion.supervisor.capture import (
+    CaptureParams,
+    capture_velocity,
+    hold_altitude,
+    in_capture_zone,
+)
 from companion.supervisor.limits import LimitParams, clamp_velocity
 from sim_bridge.mavlink.obstacle_distance import encode_obstacle_distance
 from sim_bridge.physics.sim import SimParams, Simulation
@@ -250,8 +255,8 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
     t0_s = sim.time_s
 
     def setpoint(plan: Any, plan_s: float) -> np.ndarray:
-        """What the daemon sends now: the goal capture or the plan sampled (clamped), or its
-        brake."""
+        """What the daemon sends now: the goal capture or the plan sampled with the altitude
+        held (clamped), or its brake."""
         nonlocal captured_setpoints
         now_s = sim.time_s
         pos = sim.vehicle.pos_ned_m
@@ -263,7 +268,8 @@ def run_episode(world: World, method: Method, trial: int, seed: int,
                 return clamp_velocity(capture, pos, limits)
             controls = plan.controls_ned_m_s
             idx = min(int((now_s - plan_s + 1e-9) / plan.dt_s), controls.shape[0] - 1)
-            return clamp_velocity(controls[idx], pos, limits)
+            return clamp_velocity(hold_altitude(controls[idx], pos, goal_ned_m, capture_params),
+                                  pos, limits)
         if observer is None:
             return np.zeros(3)
         _, state = observer.state_for(loop, now_s)

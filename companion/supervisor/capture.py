@@ -1,4 +1,5 @@
-"""Goal capture: the last metres to the goal flown straight, whatever the planner.
+"""Goal capture and altitude hold: the last metres to the goal flown straight, and the
+vertical held on the waypoint's altitude, whatever the planner.
 
 Within ``capture_radius_m`` (horizontal) of the goal, and while the straight segment from the
 vehicle to the goal keeps ``capture_clearance_m`` from every sensed obstacle point (the
@@ -15,10 +16,18 @@ Without it vanilla MPPI (white noise on 150 controls, low-passed by the fitted P
 against lambda (docs/results.md, "Goal capture"). The daemon and ``scp-bench`` use the same
 rule with the same ``CaptureParams``; the goal is still reached only inside the supervisor's
 ``arrive_radius_m`` (3D), the sim's goal sphere.
+
+Everywhere else the plan's vertical speed is replaced by a proportional hold of the waypoint's
+altitude (``altitude_gain_1_s``; the vertical clamp applies after): the 2D LiDAR's distances
+do not depend on the altitude, and the plan's own climb is weak. Measured on the stand-in's
+PX4 personality, SCP-MPPI at the defaults climbed 0.05-0.07 m/s toward a waypoint 0.9-1.2 m
+above it (19-22 s to recover 1 m after a GPS-loss descent; 10 s of in-process planning from
+0.6 m toward 1.5 m reached 1.28 m).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +54,11 @@ class CaptureParams:
     )
     capture_gain_1_s: float = bounded(
         1.0, lo=0.0, hi=10.0, lo_open=True, doc="approach speed per metre still to go (each axis)"
+    )
+    altitude_gain_1_s: float = bounded(
+        1.0, lo=0.0, hi=10.0,
+        doc="outside the capture: vertical speed per metre of altitude error to the current "
+        "waypoint, instead of the plan's own (0 = the plan's)",
     )
 
     def __post_init__(self) -> None:
@@ -93,4 +107,17 @@ def capture_velocity(pos_ned_m: np.ndarray, goal_ned_m: np.ndarray, points_ne_m:
     horiz = float(np.hypot(vel[0], vel[1]))
     if horiz > params.capture_speed_m_s:
         vel[:2] *= params.capture_speed_m_s / horiz
+    return vel
+
+
+def hold_altitude(vel_ned_m_s: np.ndarray, pos_ned_m: np.ndarray | None,
+                  goal_ned_m: np.ndarray | None, params: CaptureParams) -> np.ndarray:
+    """vel_ned_m_s (3,) with its down speed altitude_gain_1_s * (goal_down - pos_down); as
+    given when the gain is 0 or the position or the goal is unknown or not finite."""
+    vel = np.array(vel_ned_m_s, dtype=float)
+    if params.altitude_gain_1_s <= 0.0 or pos_ned_m is None or goal_ned_m is None:
+        return vel
+    error_m = float(goal_ned_m[2]) - float(pos_ned_m[2])
+    if math.isfinite(error_m):
+        vel[2] = params.altitude_gain_1_s * error_m
     return vel

@@ -4,9 +4,10 @@ EKF_STATUS_REPORT say so as the firmware does; the odometry keeps coming) (slow)
 For 4 s: the daemon brakes (``position_invalid``) instead of flying on a dead-reckoned
 position (no hold request: a hold mode holds the position that is gone), starts its descent
 3 s in and flies on to the goal once the GPS is back (at 2.5 m: the descent lasts until the
-next GPS_RAW_INT after the window, 1.0-1.3 s; the fitted PX4 vehicle came down to 1.34-1.48 m
-in two runs. From sim.yaml's 1.5 m, five local runs came down to 0.52-0.93 m and one CI run's
-PX4 flight touched down as the GPS came back, exit 10 landed). For good: it descends and lands, and
+next GPS_RAW_INT after the window, 1.0-1.3 s; the fitted PX4 vehicle came down to 1.34-1.76 m
+in three runs. From sim.yaml's 1.5 m, five local runs came down to 0.52-0.93 m and one CI run's
+PX4 flight touched down as the GPS came back, exit 10 landed). Then the altitude hold takes
+it back to the waypoint's altitude within seconds. For good: it descends and lands, and
 LAND disarms the vehicle on the ground."""
 
 from __future__ import annotations
@@ -67,6 +68,12 @@ def test_gps_loss_brakes_holds_and_resumes(tmp_path, autopilot):
     assert {s for s, _ in sent} <= {"zero", "descend"}
     descent = [t for t, s, _ in states if s == "DESCENDING"]
     assert len(descent) == 1 and 2.9 < descent[0] - lost[0] < 3.2, states
+    # the waypoint's altitude held again once the position is back (the plan's own climb took
+    # 19-22 s on PX4's fitted vehicle; companion.supervisor.capture.hold_altitude)
+    t_s, alt_m = np.array(traj["time_s"]), -np.array(traj["pos_ned_m"])[:, 2]
+    low = int(np.argmin(np.where((t_s > 12.0) & (t_s < 22.0), alt_m, np.inf)))
+    recovered = t_s[(t_s > t_s[low]) & (alt_m > ALT_M - 0.3)]
+    assert len(recovered) and recovered[0] - t_s[low] < 5.0, (alt_m[low], recovered[:1])
 
 
 @pytest.mark.slow

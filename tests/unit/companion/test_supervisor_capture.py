@@ -1,4 +1,5 @@
-"""Goal capture (companion.supervisor.capture): the zone, the clear line and the approach."""
+"""Goal capture (companion.supervisor.capture): the zone, the clear line and the approach; the
+altitude hold."""
 
 import numpy as np
 import pytest
@@ -6,6 +7,7 @@ import pytest
 from companion.supervisor.capture import (
     CaptureParams,
     capture_velocity,
+    hold_altitude,
     in_capture_zone,
     segment_clearance_m,
 )
@@ -46,3 +48,20 @@ def test_capture_flies_straight_at_the_goal_only_on_a_clear_line():
     assert capture_velocity(pos, GOAL + np.array([0.0, 0.0, np.nan]), np.zeros((0, 2)), P) is None
     with pytest.raises(ValueError):
         CaptureParams(capture_speed_m_s=0.0)
+
+
+def test_altitude_hold_replaces_the_plans_vertical_speed_only():
+    plan = np.array([1.2, -0.4, 0.02])
+    # 0.9 m below the waypoint (down is +z): climb at 0.9 m/s; north / east as planned
+    np.testing.assert_allclose(hold_altitude(plan, np.array([0.0, 0.0, -0.6]), GOAL, P),
+                               [1.2, -0.4, -0.9])
+    np.testing.assert_allclose(hold_altitude(plan, np.array([0.0, 0.0, -2.0]), GOAL, P),
+                               [1.2, -0.4, 0.5])
+    # off, or nothing to hold to: the plan's own
+    off = CaptureParams(altitude_gain_1_s=0.0)
+    for pos, goal, params in ((np.array([0.0, 0.0, -0.6]), GOAL, off), (None, GOAL, P),
+                              (np.array([0.0, 0.0, np.nan]), GOAL, P),
+                              (np.array([0.0, 0.0, -0.6]), None, P)):
+        np.testing.assert_array_equal(hold_altitude(plan, pos, goal, params), plan)
+    with pytest.raises(ValueError, match="altitude_gain_1_s"):
+        CaptureParams(altitude_gain_1_s=-1.0)
