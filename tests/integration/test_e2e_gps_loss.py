@@ -3,11 +3,12 @@ EKF_STATUS_REPORT say so as the firmware does; the odometry keeps coming) (slow)
 
 For 4 s: the daemon brakes (``position_invalid``) instead of flying on a dead-reckoned
 position (no hold request: a hold mode holds the position that is gone), starts its descent
-3 s in and flies on to the goal once the GPS is back (at 2.5 m: the descent lasts until the
-next GPS_RAW_INT after the window, 1.0-1.3 s; the fitted PX4 vehicle came down to 1.34-1.76 m
-in three runs. From sim.yaml's 1.5 m, five local runs came down to 0.52-0.93 m and one CI run's
-PX4 flight touched down as the GPS came back, exit 10 landed). Then the altitude hold takes
-it back to the waypoint's altitude within seconds. For good: it descends and lands, and
+3 s in and flies on to the goal once the GPS is back. Flown at 2.5 m: the descent lasts until
+the first GPS_RAW_INT (2 Hz, as the daemon asks) after the window, 1.0-1.3 s, and the fitted
+PX4 vehicle came down to 1.70-1.76 m in two runs (1.34-1.48 m before the altitude hold); the
+hold takes it back above 2.2 m within 1.3 s. From sim.yaml's 1.5 m, seven local runs came
+down to 0.52-0.93 m and one CI run's PX4 flight touched down as the GPS came back (exit 10,
+landed). For good: it descends and lands, and
 LAND disarms the vehicle on the ground."""
 
 from __future__ import annotations
