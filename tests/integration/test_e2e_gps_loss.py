@@ -6,7 +6,7 @@ position (no hold request: a hold mode holds the position that is gone), starts 
 3 s in and flies on to the goal once the GPS is back. Flown at 2.5 m: the descent lasts until
 the first GPS_RAW_INT (2 Hz, as the daemon asks) after the window, 1.0-1.3 s, and the fitted
 PX4 vehicle came down to 1.70-1.76 m in two runs (1.34-1.48 m before the altitude hold); the
-hold takes it back above 2.2 m within 1.3 s. From sim.yaml's 1.5 m, seven local runs came
+hold takes it back above 2.3 m within 1.3 s. From sim.yaml's 1.5 m, seven local runs came
 down to 0.52-0.93 m and one CI run's PX4 flight touched down as the GPS came back (exit 10,
 landed). For good: it descends and lands, and
 LAND disarms the vehicle on the ground."""
