@@ -16,6 +16,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 from companion import THREAD_ENV
@@ -71,15 +72,24 @@ def _run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], w
               done: Callable[[int, Any], None]) -> None:
     """The jobs on ``workers`` spawned processes, submitted in ``order``. Leaving early (a
     flight's exception, Ctrl-C, or SIGTERM turned into SystemExit by ``scp-bench``) kills the
-    workers at once: a flight in progress would otherwise run on for minutes, orphaned."""
+    workers at once: a flight in progress would otherwise run on for minutes, orphaned. A
+    worker that dies (OOM killer, segfault) fails the run with BrokenProcessPool, where
+    ``multiprocessing.Pool`` would replace it and wait forever for its flight."""
     saved = {n: os.environ.get(n) for n in THREAD_ENV}
     single_thread_numpy()  # inherited by the spawned workers before they import numpy
     try:
         ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers, initializer=single_thread_numpy) as pool:  # exit: terminate()
-            tasks = [(fn, i, jobs[i]) for i in order]
-            for i, result in pool.imap_unordered(_indexed, tasks):
-                done(i, result)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                   initializer=single_thread_numpy)
+        try:
+            futures = {pool.submit(fn, jobs[i]): i for i in order}
+            for fut in as_completed(futures):
+                done(futures[fut], fut.result())
+        except BaseException:
+            _terminate_workers(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
     finally:
         for n, v in saved.items():
             if v is None:
@@ -88,10 +98,12 @@ def _run_pool(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], w
                 os.environ[n] = v
 
 
-def _indexed(task: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
-    """(index, fn(job)) for a pool worker: imap_unordered gives results back as they finish."""
-    fn, i, job = task
-    return i, fn(job)
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM to every worker of ``pool``: its shutdown() waits for running jobs, and has
+    no way to stop them before Python 3.14's terminate_workers()."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
 
 
 def _run_ray(fn: Callable[[Any], Any], jobs: Sequence[Any], order: list[int], workers: int,

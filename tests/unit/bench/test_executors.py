@@ -163,13 +163,27 @@ def sleep_forever(_job):
     time.sleep(600)
 
 
+def die(job):
+    """A worker killed mid-flight (the OOM killer, a segfault)."""
+    if job == 1:
+        os._exit(9)
+    return job
+
+
+def test_a_dead_worker_fails_the_run_instead_of_hanging():
+    from concurrent.futures.process import BrokenProcessPool
+
+    with pytest.raises(BrokenProcessPool):
+        executors.run_all(die, [0, 1, 2], workers=2)
+
+
 REPO = Path(__file__).resolve().parents[3]
 NEEDS_PROC = pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find workers")
 
 
 @NEEDS_PROC
 def test_sigterm_terminates_the_pool_workers_mid_flight():
-    # the old ProcessPoolExecutor waited for running jobs on the way out: forever here
+    # a ProcessPoolExecutor's shutdown waits for running jobs: forever here
     code = ("import signal; from companion.cli.bench import _exit_on_sigterm; "
             "signal.signal(signal.SIGTERM, _exit_on_sigterm); "
             "from companion.bench import executors; "
