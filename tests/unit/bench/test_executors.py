@@ -181,6 +181,29 @@ REPO = Path(__file__).resolve().parents[3]
 NEEDS_PROC = pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find workers")
 
 
+def _sigterm_once_two_workers_run(proc, running_s: float) -> str:
+    """SIGTERM to proc once its resource tracker and two workers have run running_s; asserts
+    it exits 128 + SIGTERM within 20 s and its workers are gone 10 s later; its stderr."""
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:  # tracker + 2
+            time.sleep(0.2)
+        workers = _children(proc.pid)
+        assert len(workers) >= 3, workers
+        time.sleep(running_s)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(20) == 128 + signal.SIGTERM
+        deadline = time.monotonic() + 10.0
+        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [p for p in workers if _alive(p)]
+        return proc.stderr.read().decode()
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stderr.close()
+
+
 @NEEDS_PROC
 def test_sigterm_terminates_the_pool_workers_mid_flight():
     # a ProcessPoolExecutor's shutdown waits for running jobs: forever here
@@ -190,23 +213,7 @@ def test_sigterm_terminates_the_pool_workers_mid_flight():
             "from tests.unit.bench.test_executors import sleep_forever; "
             "executors.run_all(sleep_forever, [1, 2], workers=2)")
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=REPO, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + 60.0
-        while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:  # tracker + 2
-            time.sleep(0.2)
-        workers = _children(proc.pid)
-        assert len(workers) >= 3, workers
-        time.sleep(1.0)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(20) == 128 + signal.SIGTERM
-        deadline = time.monotonic() + 10.0
-        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not [p for p in workers if _alive(p)]
-    finally:
-        proc.kill()
-        proc.wait()
-        proc.stderr.close()
+    _sigterm_once_two_workers_run(proc, running_s=1.0)
 
 
 @NEEDS_PROC
@@ -218,21 +225,5 @@ def test_sigterm_stops_the_table_and_its_workers(tmp_path):
                              "scp_mppi_k50", "--trials", "4", "--jobs", "2", "--no-figures",
                              "--out", str(tmp_path)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + 60.0
-        while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:  # tracker + 2
-            time.sleep(0.2)
-        workers = _children(proc.pid)
-        assert len(workers) >= 3, workers
-        time.sleep(2.0)  # the workers are flying
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(20) == 128 + signal.SIGTERM
-        deadline = time.monotonic() + 10.0
-        while any(_alive(p) for p in workers) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not [p for p in workers if _alive(p)]
-        assert "Traceback" not in proc.stderr.read().decode()
-    finally:
-        proc.kill()
-        proc.wait()
-        proc.stderr.close()
+    stderr = _sigterm_once_two_workers_run(proc, running_s=2.0)  # the workers are flying
+    assert "Traceback" not in stderr
