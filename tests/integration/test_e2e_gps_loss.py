@@ -17,28 +17,18 @@ import json
 
 import numpy as np
 import pytest
-import yaml
 
-from tests.integration.test_e2e_flights import REPO, Flight
+from tests.integration.test_e2e_flights import Flight
+from tests.sitl.harness import mission
 
 ALT_M = 2.5
-
-
-def _config_at(tmp_path, alt_m: float):
-    """configs/sim.yaml flown at alt_m (take-off and goal)."""
-    config = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
-    config["supervisor"]["takeoff_alt_m"] = alt_m
-    config["goal"]["alt_m"] = alt_m
-    path = tmp_path / "mission.yaml"
-    path.write_text(yaml.safe_dump(config))
-    return path
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_gps_loss_brakes_holds_and_resumes(tmp_path, autopilot):
     f = Flight(tmp_path, autopilot, goal=f"18,0,{ALT_M}", sim_args=("--gps-loss", "12:4"),
-               config=_config_at(tmp_path, ALT_M))
+               config=mission(tmp_path, supervisor={"takeoff_alt_m": ALT_M}))
     rc = f.wait(180)
     log = f.flight_log()
     rec = f.sim_record()

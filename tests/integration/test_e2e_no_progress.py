@@ -11,7 +11,8 @@ import math
 import pytest
 import yaml
 
-from tests.integration.test_e2e_flights import REPO, Flight
+from tests.integration.test_e2e_flights import Flight
+from tests.sitl.harness import mission
 
 GOAL_NE_M = (10.0, 0.0)
 RING_M, TRUNKS, TRUNK_R_M = 1.5, 7, 0.5  # centre spacing 1.30 m: gaps of 0.30 m
@@ -31,12 +32,9 @@ def ring_world(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_unreachable_goal_ends_in_no_progress_and_hold(tmp_path, autopilot):
-    config = yaml.safe_load((REPO / "configs" / "sim.yaml").read_text())
-    config["supervisor"]["no_progress_s"] = 15.0
-    cfg = tmp_path / "mission.yaml"
-    cfg.write_text(yaml.safe_dump(config))
     f = Flight(tmp_path, autopilot, world=str(ring_world(tmp_path)),
-               goal=f"{GOAL_NE_M[0]},{GOAL_NE_M[1]},1.5", config=cfg)
+               goal=f"{GOAL_NE_M[0]},{GOAL_NE_M[1]},1.5",
+               config=mission(tmp_path, supervisor={"no_progress_s": 15.0}))
     rc = f.wait(120)
     states = [(r["t"], r["to_state"], r["reason"]) for r in f.flight_log() if r["kind"] == "state"]
     rec = f.sim_record()
