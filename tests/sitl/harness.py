@@ -59,10 +59,10 @@ class SitlFlight:
         return self.record["summary"]
 
     def row(self) -> dict[str, Any]:
-        """The figures the results page reports per flight."""
+        """The figures the results page reports per flight, and where its logs are."""
         s, g = self.summary, self.ground_truth
         return {"firmware": self.firmware, "target": self.target, "world": self.world,
-                "rc": self.rc,
+                "rc": self.rc, "reason": s.get("reason"),
                 "reached": s.get("reached"), "flight_time_s": s.get("flight_time_s"),
                 "avg_speed_mps": s.get("avg_speed_mps"),
                 "path_length_m": s.get("path_length_m"),
@@ -70,7 +70,8 @@ class SitlFlight:
                 "truth_min_clearance_m": g.get("min_clearance_m"),
                 "collisions": g.get("collisions"),
                 "position_source": g.get("position_source"),
-                "estimate_error_m": g.get("estimate_error_m")}
+                "estimate_error_m": g.get("estimate_error_m"),
+                "workdir": str(self.workdir)}
 
     def tail(self) -> str:
         err = self.workdir / "companion.err"

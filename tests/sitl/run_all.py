@@ -57,15 +57,26 @@ def _table(path: Path) -> str:
     if not path.is_file():
         return "no flights recorded"
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    head = ("firmware", "target", "world", "guid_timeout_s", "rc", "reached", "flight_time_s",
-            "avg_speed_mps", "path_length_m", "truth_min_clearance_m",
+    head = ("firmware", "target", "world", "guid_timeout_s", "rc", "reason", "reached",
+            "flight_time_s", "avg_speed_mps", "path_length_m", "truth_min_clearance_m",
             "daemon_min_clearance_m", "collisions")
     lines = [" | ".join(head)]
     for r in sorted(rows, key=lambda r: (r["firmware"], r["world"], str(r["guid_timeout_s"]),
                                             r["target"])):
         lines.append(" | ".join(str(round(v, 3) if isinstance(v, float) else v)
                                 for v in (r.get(k) for k in head)))
+    for r in rows:
+        if r["rc"] != 0 and r.get("workdir"):
+            lines += ["", f"{r['firmware']} {r['target']} {r['world']}: rc {r['rc']}, the "
+                      "daemon's last log lines:", _log_tail(Path(r["workdir"]) / "companion.err")]
     return "\n".join(lines)
+
+
+def _log_tail(path: Path, lines: int = 25) -> str:
+    """A failed flight's last log lines, so that CI's output says why without its files."""
+    if not path.is_file():
+        return f"  ({path} missing)"
+    return "\n".join("  " + line for line in path.read_text().splitlines()[-lines:])
 
 
 def main(argv: list[str]) -> int:
