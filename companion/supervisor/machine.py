@@ -305,6 +305,7 @@ class Supervisor:
         self._pilot_waiting = False
         self._stale_offboard = False  # OFFBOARD found at start: not ours until selected again
         self._has_engaged = False  # once we commanded, never arm or take off again
+        self._autopilot_takeoff = False  # its takeoff mode seen since TAKEOFF was entered
         self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
         self.limits = params.limits  # in effect: link_loss_coast_s at least the autopilot's
@@ -337,6 +338,8 @@ class Supervisor:
         log.warning("supervisor from=%s to=%s %s", self.state.value, to.value, full)
         self.state = to
         self._has_engaged = self._has_engaged or to in ENGAGED
+        if to is State.TAKEOFF:
+            self._autopilot_takeoff = False
         if to not in (State.FLYING, State.GUARD):
             self._progress = None  # braking / holding is no failure to progress
         if to not in (State.PRESTREAM, State.ENGAGING):
@@ -603,9 +606,21 @@ class Supervisor:
         return Setpoint.NONE
 
     def _s_takeoff(self, obs: Observation) -> Setpoint:
+        """Done at 90 % of takeoff_alt_m, or earlier (from half of it and alt_min_m) when the
+        autopilot ends its takeoff itself: PX4 leaves AUTO.TAKEOFF for AUTO.LOITER once within
+        min(NAV_MC_ALT_RAD 0.8 m, half the climb) of the target by its own estimate, and PX4
+        SITL then crept the last 0.3 m at about 0.05 m/s (takeoffs of 8-13 s). The flight's
+        altitude hold climbs the rest. A hold the autopilot's takeoff mode did not come before
+        (ArduPilot's pilot selecting LOITER) ends nothing."""
         alt = self._alt_m(obs)
-        if obs.in_air and alt >= 0.9 * self.params.takeoff_alt_m:
+        target = self.params.takeoff_alt_m
+        self._autopilot_takeoff = self._autopilot_takeoff or obs.mode is Mode.TAKEOFF
+        if obs.in_air and alt >= 0.9 * target:
             self._go(obs, State.PRESTREAM, "takeoff_done", alt_m=f"{alt:.2f}")
+            return Setpoint.ZERO
+        if (self._autopilot_takeoff and obs.in_air and obs.armed and obs.mode is Mode.HOLD
+                and alt >= max(0.5 * target, self.limits.alt_min_m)):
+            self._go(obs, State.PRESTREAM, "autopilot_takeoff_done", alt_m=f"{alt:.2f}")
             return Setpoint.ZERO
         if not obs.armed and self._in_state_s(obs) > self.params.request_retry_s * 3:
             self._fail(obs, State.FAILED, "disarmed_during_takeoff")

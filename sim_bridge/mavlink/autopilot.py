@@ -45,6 +45,9 @@ class AutopilotParams:
     prearm_time_s: float | None = None  # pre-arm checks pass (None: at boot_time_s)
     takeoff_alt_m: float = 2.5
     takeoff_spool_s: float = 0.0  # armed in the takeoff mode: climb this much later
+    # the takeoff mode ends this far below its target (at most half the climb; PX4's
+    # NAV_MC_ALT_RAD) and the climb goes on in the mode after it; 0: ends at the target
+    takeoff_accept_m: float = 0.0
     offboard_loss_s: float = 1.0
     guided_timeout_s: float = 3.0
     stick_timeout_s: float = 1.0
@@ -68,6 +71,8 @@ class AutopilotParams:
                              f"{self.prearm_time_s}")
         if self.takeoff_alt_m <= 0.0:
             raise ValueError(f"takeoff_alt_m must be > 0, got {self.takeoff_alt_m}")
+        if self.takeoff_accept_m < 0.0:
+            raise ValueError(f"takeoff_accept_m must be >= 0, got {self.takeoff_accept_m}")
 
 
 @dataclass
@@ -264,11 +269,19 @@ class Autopilot:
                 self.set_armed(False, "landed")
         else:
             self.landed_since_s = None
-        if v.state is VehicleState.FLYING and self.behaviour(self.mode) == "takeoff":
+        if self.behaviour(self.mode) == "takeoff" and self._takeoff_reached():
             self.set_mode(self.mode_after_takeoff(), "takeoff complete", now_s)
         if self.armed:
             self.check_failsafes(now_s)
         self.pending.extend(Reply(m, False) for m in self.mission.tick(now_s))
+
+    def _takeoff_reached(self) -> bool:
+        v = self.sim.vehicle
+        if v.state is VehicleState.FLYING:
+            return True
+        accept_m = min(self.params.takeoff_accept_m, 0.5 * self.pending_takeoff_alt_m)
+        return (v.state is VehicleState.TAKING_OFF and accept_m > 0.0
+                and v.alt_m >= self.pending_takeoff_alt_m - accept_m)
 
     def boot_text(self) -> str:
         return "EKF ready, GPS 3D fix"
@@ -292,6 +305,8 @@ class Autopilot:
         kind = self.behaviour(mode)
         if kind == "land":
             self.sim.land()
+        elif kind in ("external", "pilot"):
+            self.sim.vehicle.level_off()  # a climb still going on after the takeoff mode
         log.warning("mode %s -> %s reason=%s", old, self.mode_name(mode), why)
         self.statustext(mavlink.MAV_SEVERITY_INFO, f"Mode {self.mode_name(mode)} ({why})")
         self.sim.record.add_event(now_s, "mode", f"{old} -> {self.mode_name(mode)}: {why}")

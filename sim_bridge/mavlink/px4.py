@@ -13,6 +13,9 @@ transition it cannot make now. What PX4 SITL (main, 2025-02, SIH) does, and this
   POSCTL / ALTCTL are refused in the air without manual control.
 - NAV_TAKEOFF (param7 AMSL, NaN = MIS_TAKEOFF_ALT ``takeoff_alt_m``) is accepted disarmed:
   it selects AUTO.TAKEOFF, and arming in it climbs after ``takeoff_spool_s`` (4.4 s measured).
+  AUTO.TAKEOFF hands over to AUTO.LOITER within min(NAV_MC_ALT_RAD 0.8 m, half the climb) of
+  the target (navigator's mission_block.cpp) and the climb goes on in it; OFFBOARD or a pilot
+  mode ends it where it is.
   An unknown main mode is acknowledged ACCEPTED and changes nothing.
 - Frames 1 and 8 only (BODY_FRD 12 is ignored, so offboard falls back); yaw not given ->
   heading held. SYS_STATUS reports the pre-arm bit in health only, never present.
@@ -47,12 +50,13 @@ _KINDS = {POSCTL: "pilot", ALTCTL: "pilot", OFFBOARD: "external", HOLD: "hold",
 PX4_HOME = {"home_lat_deg": 47.397742, "home_lon_deg": 8.545594, "home_alt_amsl_m": 488.0}
 PX4_BOOT_TIME_S = 5.0
 PX4_TAKEOFF_SPOOL_S = 4.4
+PX4_NAV_MC_ALT_RAD_M = 0.8  # AUTO.TAKEOFF ends this far below its target (navigator)
 
 
 def px4_params(boot_time_s: float = PX4_BOOT_TIME_S) -> AutopilotParams:
     """PX4 SITL defaults: Zurich home, ~5 s until EKF/GPS are ready."""
     return AutopilotParams(boot_time_s=boot_time_s, takeoff_spool_s=PX4_TAKEOFF_SPOOL_S,
-                           **PX4_HOME)
+                           takeoff_accept_m=PX4_NAV_MC_ALT_RAD_M, **PX4_HOME)
 
 
 class Px4(Autopilot):

@@ -190,6 +190,12 @@ class Vehicle:
             self._reset_loop()
         self.state = VehicleState.TAKING_OFF
 
+    def level_off(self) -> None:
+        """End a climb where it is (TAKING_OFF -> FLYING): a mode that commands velocity
+        took over before the takeoff altitude."""
+        if self.state is VehicleState.TAKING_OFF:
+            self.state = VehicleState.FLYING
+
     def land(self) -> None:
         """Start descending to the ground; no effect when landed or crashed."""
         if self.state in (VehicleState.TAKING_OFF, VehicleState.FLYING):

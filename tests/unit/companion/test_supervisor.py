@@ -73,6 +73,25 @@ def test_auto_arm_takeoff_prestream_engage_sequence():
     assert d.state is State.FLYING
 
 
+def test_takeoff_ends_when_the_autopilot_ends_it_from_half_the_altitude():
+    p = SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0)
+    sup = Supervisor(p)
+    ground = dict(mode=Mode.OTHER, armed=False, in_air=False, pos_ned_m=np.zeros(3))
+    sup.step(obs(0.0, **ground))
+    sup.step(obs(0.1, **ground))
+    assert sup.step(obs(0.2, **dict(ground, armed=True))).state is State.TAKEOFF
+    air = dict(ground, armed=True, in_air=True)
+    guided_hold = dict(air, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -1.2]))
+    assert sup.step(obs(2.0, **guided_hold)).state is State.TAKEOFF  # not after TAKEOFF mode
+    climbing = dict(air, mode=Mode.TAKEOFF, pos_ned_m=np.array([0, 0, -1.5]))
+    assert sup.step(obs(3.0, **climbing)).state is State.TAKEOFF
+    low_hold = dict(air, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -0.9]))
+    assert sup.step(obs(4.0, **low_hold)).state is State.TAKEOFF
+    d = sup.step(obs(5.0, **dict(air, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -1.1]))))
+    assert d.state is State.PRESTREAM and d.setpoint is Setpoint.ZERO
+    assert d.transition.reason == "reason=autopilot_takeoff_done alt_m=1.10"
+
+
 def test_without_auto_takeoff_waits_for_pilot_airborne():
     sup = Supervisor(SupervisorParams(auto_arm_takeoff=False))
     ground = dict(mode=Mode.OTHER, armed=False, in_air=False)
