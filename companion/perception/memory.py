@@ -75,7 +75,8 @@ class PointMemory:
         bearings_ned_rad, ranges_m: (N,) the scan's beams (from north, clockwise); nan beams
         clear nothing, inf beams (no return) clear up to range_max_m only: the sensor says
         nothing about what lies beyond its range. A point is seen through when a beam passes
-        within voxel_m / 2 of it and ends more than margin_m beyond it.
+        within voxel_m / 2 of it and ends more than margin_m beyond it (a negative margin_m:
+        less than -margin_m short of it).
         """
         valid = ~np.isnan(ranges_m)
         if len(self) == 0 or not np.any(valid):

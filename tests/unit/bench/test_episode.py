@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from companion.bench.episode import EpisodeParams, Method, episode_seeds, run_episode
+from sim_bridge.physics.vehicles import BY_NAME as VEHICLES
 from sim_bridge.physics.world import World
 
 TINY = World("tiny", np.array([[5.0, 0.3, 0.75], [9.0, -1.5, 0.75]]),
@@ -74,9 +75,11 @@ def test_the_hard_clamp_follows_the_methods_limits(seed):
     def top_speed(r):  # fastest 0.1 s of the track (the vehicle overshoots a setpoint a little)
         return float(np.max(np.linalg.norm(np.diff(r.path_ne_m, axis=0), axis=1))) / 0.1
 
+    drift = VEHICLES["px4"].drift_m_s  # the fitted vehicle's drift moves it besides setpoints
+
     slow = run_episode(TINY, Method("slow", "slow", planner, limits={"speed_max_m_s": 0.8}),
                        trial=0, seed=seed)
     fast = run_episode(TINY, Method("fast", "fast", planner), trial=0, seed=seed)
     assert slow.success and fast.success
-    assert slow.avg_speed_m_s <= 0.8 and top_speed(slow) <= 0.8 * 1.3
+    assert slow.avg_speed_m_s <= 0.8 and top_speed(slow) <= 0.8 * 1.15 + drift
     assert top_speed(fast) > 1.5 and fast.flight_time_s < slow.flight_time_s
