@@ -3,6 +3,8 @@ the daemon through plantation rows whose only ways through are 1.5 m gaps, on PX
 ArduCopter SITL via ``scp-sim proxy``. The defaults' 0.6 m collision distance leaves a 1.5 m
 gap 0.15 m either side of its centre line and stops there (0/12 on the bench); the profile
 trades clearance for it, so the floor here is 0.1 m, not the preset flights' 0.2 m.
+On PX4 it reached in 6 of 9 flights while the point memory smeared the trunks by PX4's
+estimate error, 8 of 8 since (docs/results.md, issue 10 fourth round).
 About 45 s (PX4) and 80 s (ArduCopter) of wall time each."""
 
 import json
