@@ -82,9 +82,12 @@ class PointMemory:
         if len(self) == 0 or not np.any(valid):
             return 0
         beam_b = wrap_angle_rad(np.asarray(bearings_ned_rad, dtype=np.float64)[valid])  # (V,)
-        beam_r = np.minimum(np.asarray(ranges_m, dtype=np.float64)[valid], range_max_m)  # (V,)
+        ranges = np.asarray(ranges_m, dtype=np.float64)[valid]
+        beam_r = np.minimum(ranges, range_max_m)  # (V,)
+        # a beam with no return hit no surface: it forgets nothing behind its range
+        beam_m = np.where(np.isinf(ranges), max(margin_m, 0.0), margin_m)  # (V,)
         order = np.argsort(beam_b)
-        beam_b, beam_r = beam_b[order], beam_r[order]
+        beam_b, beam_r, beam_m = beam_b[order], beam_r[order], beam_m[order]
         rel = self._points_ne_m - np.asarray(origin_ne_m, dtype=np.float64)  # (M, 2)
         pt_r = np.hypot(rel[:, 0], rel[:, 1])  # (M,)
         pt_b = np.arctan2(rel[:, 1], rel[:, 0])  # (M,)
@@ -97,7 +100,7 @@ class PointMemory:
             seen |= (
                 (np.abs(d_b) < 0.5 * np.pi)
                 & (lateral <= 0.5 * self._voxel_m)
-                & (beam_r[nb] > pt_r + margin_m)
+                & (beam_r[nb] > pt_r + beam_m[nb])
             )
         self._points_ne_m = self._points_ne_m[~seen]
         self._times_s = self._times_s[~seen]

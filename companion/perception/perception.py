@@ -47,11 +47,11 @@ class PerceptionParams:
         0.6, lo=0.0, hi=10.0, doc="depth behind each hit treated as solid (0 = off)"
     )
     see_through_margin_m: float = bounded(
-        -0.3, lo=-2.0, hi=10.0,
+        -0.3, lo=-1.0, hi=10.0,
         doc="a newer beam must end this far beyond a remembered point to forget it; negative: "
         "it also forgets points up to that far behind where it ends, older copies of the "
-        "surface it sees now that the position estimate's drift has moved (PX4 SITL in 1.5 m "
-        "lattice gaps: 8/8 at -0.3, 6/9 at +0.3)",
+        "surface it sees now that the position estimate's drift has moved (docs/results.md, "
+        "issue 10 fourth round); keep it above -shadow_depth_m",
     )
 
     def __post_init__(self) -> None:

@@ -121,6 +121,9 @@ TERMINAL = frozenset(
 # asked for (or PX4's hold after AUTO.TAKEOFF), PX4's AUTO.TAKEOFF itself. Anything else is
 # the pilot's choice.
 _ENGAGE_MODES = frozenset({Mode.OFFBOARD, Mode.HOLD, Mode.TAKEOFF})
+# How far short of its target an autopilot may end its takeoff: PX4's NAV_MC_ALT_RAD (0.8 m,
+# by its own estimate), and 0.3 m for where our altitude puts it against that
+TAKEOFF_HANDOVER_M = 1.1
 # After losing the link while engaged, zero velocity goes out this long anyway: harmless if
 # the link is really down, and it stops the coast if the autopilot still hears us (ArduPilot
 # GUIDED flies the last velocity for 3 s).
@@ -305,7 +308,7 @@ class Supervisor:
         self._pilot_waiting = False
         self._stale_offboard = False  # OFFBOARD found at start: not ours until selected again
         self._has_engaged = False  # once we commanded, never arm or take off again
-        self._autopilot_takeoff = False  # its takeoff mode seen since TAKEOFF was entered
+        self._autopilot_takeoff = False  # in TAKEOFF: its takeoff mode, then nothing but Hold
         self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
         self.limits = params.limits  # in effect: link_loss_coast_s at least the autopilot's
@@ -606,20 +609,20 @@ class Supervisor:
         return Setpoint.NONE
 
     def _s_takeoff(self, obs: Observation) -> Setpoint:
-        """Done at 90 % of takeoff_alt_m, or earlier (from half of it and alt_min_m) when the
-        autopilot ends its takeoff itself: PX4 leaves AUTO.TAKEOFF for AUTO.LOITER once within
-        min(NAV_MC_ALT_RAD 0.8 m, half the climb) of the target by its own estimate, and PX4
-        SITL then crept the last 0.3 m at about 0.05 m/s (takeoffs of 8-13 s). The flight's
-        altitude hold climbs the rest. A hold the autopilot's takeoff mode did not come before
-        (ArduPilot's pilot selecting LOITER) ends nothing."""
+        """Done at 90 % of takeoff_alt_m, or from TAKEOFF_HANDOVER_M short of it (and half of
+        it, and alt_min_m) when Hold comes straight after the autopilot's takeoff mode: PX4
+        ends AUTO.TAKEOFF that early and creeps the rest in AUTO.LOITER (firmware-differences
+        row 26). The flight's altitude hold then takes it to the waypoint's altitude."""
         alt = self._alt_m(obs)
         target = self.params.takeoff_alt_m
-        self._autopilot_takeoff = self._autopilot_takeoff or obs.mode is Mode.TAKEOFF
+        self._autopilot_takeoff = obs.mode is Mode.TAKEOFF or (
+            self._autopilot_takeoff and obs.mode is Mode.HOLD)
         if obs.in_air and alt >= 0.9 * target:
             self._go(obs, State.PRESTREAM, "takeoff_done", alt_m=f"{alt:.2f}")
             return Setpoint.ZERO
-        if (self._autopilot_takeoff and obs.in_air and obs.armed and obs.mode is Mode.HOLD
-                and alt >= max(0.5 * target, self.limits.alt_min_m)):
+        handover_m = max(target - TAKEOFF_HANDOVER_M, 0.5 * target, self.limits.alt_min_m)
+        if (self._autopilot_takeoff and obs.mode is Mode.HOLD and obs.in_air and obs.armed
+                and alt >= handover_m):
             self._go(obs, State.PRESTREAM, "autopilot_takeoff_done", alt_m=f"{alt:.2f}")
             return Setpoint.ZERO
         if not obs.armed and self._in_state_s(obs) > self.params.request_retry_s * 3:

@@ -45,8 +45,8 @@ class AutopilotParams:
     prearm_time_s: float | None = None  # pre-arm checks pass (None: at boot_time_s)
     takeoff_alt_m: float = 2.5
     takeoff_spool_s: float = 0.0  # armed in the takeoff mode: climb this much later
-    # the takeoff mode ends this far below its target (at most half the climb; PX4's
-    # NAV_MC_ALT_RAD) and the climb goes on in the mode after it; 0: ends at the target
+    # the takeoff mode ends this far below its target (half the climb when that is shorter;
+    # PX4's NAV_MC_ALT_RAD) and the climb goes on in the mode after it; 0: ends at the target
     takeoff_accept_m: float = 0.0
     offboard_loss_s: float = 1.0
     guided_timeout_s: float = 3.0
@@ -270,7 +270,7 @@ class Autopilot:
         else:
             self.landed_since_s = None
         if self.behaviour(self.mode) == "takeoff" and self._takeoff_reached():
-            self.set_mode(self.mode_after_takeoff(), "takeoff complete", now_s)
+            self.set_mode(self.mode_after_takeoff(), "takeoff complete", now_s, climb_on=True)
         if self.armed:
             self.check_failsafes(now_s)
         self.pending.extend(Reply(m, False) for m in self.mission.tick(now_s))
@@ -279,7 +279,9 @@ class Autopilot:
         v = self.sim.vehicle
         if v.state is VehicleState.FLYING:
             return True
-        accept_m = min(self.params.takeoff_accept_m, 0.5 * self.pending_takeoff_alt_m)
+        accept_m = self.params.takeoff_accept_m
+        if self.pending_takeoff_alt_m < accept_m:  # PX4: half a climb shorter than the radius
+            accept_m = 0.5 * self.pending_takeoff_alt_m
         return (v.state is VehicleState.TAKING_OFF and accept_m > 0.0
                 and v.alt_m >= self.pending_takeoff_alt_m - accept_m)
 
@@ -297,7 +299,9 @@ class Autopilot:
         self.statustext(mavlink.MAV_SEVERITY_INFO, ("Armed" if armed else "Disarmed") + f" ({why})")
         self.sim.record.add_event(self.sim.time_s, "arm" if armed else "disarm", why)
 
-    def set_mode(self, mode: Any, why: str, now_s: float) -> None:
+    def set_mode(self, mode: Any, why: str, now_s: float, climb_on: bool = False) -> None:
+        """Enter mode; a climb still going on stops where it is unless climb_on (the takeoff
+        mode's own hand-over) or the mode lands or takes off."""
         if mode == self.mode:
             return
         old = self.mode_name(self.mode)
@@ -305,8 +309,8 @@ class Autopilot:
         kind = self.behaviour(mode)
         if kind == "land":
             self.sim.land()
-        elif kind in ("external", "pilot"):
-            self.sim.vehicle.level_off()  # a climb still going on after the takeoff mode
+        elif kind != "takeoff" and not climb_on:
+            self.sim.vehicle.level_off()
         log.warning("mode %s -> %s reason=%s", old, self.mode_name(mode), why)
         self.statustext(mavlink.MAV_SEVERITY_INFO, f"Mode {self.mode_name(mode)} ({why})")
         self.sim.record.add_event(now_s, "mode", f"{old} -> {self.mode_name(mode)}: {why}")

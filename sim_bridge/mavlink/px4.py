@@ -13,9 +13,9 @@ transition it cannot make now. What PX4 SITL (main, 2025-02, SIH) does, and this
   POSCTL / ALTCTL are refused in the air without manual control.
 - NAV_TAKEOFF (param7 AMSL, NaN = MIS_TAKEOFF_ALT ``takeoff_alt_m``) is accepted disarmed:
   it selects AUTO.TAKEOFF, and arming in it climbs after ``takeoff_spool_s`` (4.4 s measured).
-  AUTO.TAKEOFF hands over to AUTO.LOITER within min(NAV_MC_ALT_RAD 0.8 m, half the climb) of
-  the target (navigator's mission_block.cpp) and the climb goes on in it; OFFBOARD or a pilot
-  mode ends it where it is.
+  AUTO.TAKEOFF hands over to AUTO.LOITER within NAV_MC_ALT_RAD (0.8 m; half a shorter climb)
+  of the target (navigator's mission_block.cpp) and the climb goes on in it; any other mode
+  change ends it where it is.
   An unknown main mode is acknowledged ACCEPTED and changes nothing.
 - Frames 1 and 8 only (BODY_FRD 12 is ignored, so offboard falls back); yaw not given ->
   heading held. SYS_STATUS reports the pre-arm bit in health only, never present.

@@ -67,13 +67,14 @@ def _table(path: Path) -> str:
                                 for v in (r.get(k) for k in head)))
     for r in rows:
         if r["rc"] != 0 and r.get("workdir"):
-            lines += ["", f"{r['firmware']} {r['target']} {r['world']}: rc {r['rc']}, the "
-                      "daemon's last log lines:", _log_tail(Path(r["workdir"]) / "companion.err")]
+            lines += ["", f"{r['firmware']} {r['target']} {r['world']}: exit code {r['rc']} "
+                      "(some tests expect one), the daemon's last log lines:",
+                      _log_tail(Path(r["workdir"]) / "companion.err")]
     return "\n".join(lines)
 
 
 def _log_tail(path: Path, lines: int = 25) -> str:
-    """A failed flight's last log lines, so that CI's output says why without its files."""
+    """A flight's last log lines, so that CI's output says why it exited without its files."""
     if not path.is_file():
         return f"  ({path} missing)"
     return "\n".join("  " + line for line in path.read_text().splitlines()[-lines:])

@@ -75,7 +75,7 @@ def test_the_hard_clamp_follows_the_methods_limits(seed):
     def top_speed(r):  # fastest 0.1 s of the track (the vehicle overshoots a setpoint a little)
         return float(np.max(np.linalg.norm(np.diff(r.path_ne_m, axis=0), axis=1))) / 0.1
 
-    drift = VEHICLES["px4"].drift_m_s  # the fitted vehicle's drift moves it besides setpoints
+    drift = VEHICLES["px4"].drift_m_s  # the fitted drift's size (0.23 m/s) moves it as well
 
     slow = run_episode(TINY, Method("slow", "slow", planner, limits={"speed_max_m_s": 0.8}),
                        trial=0, seed=seed)

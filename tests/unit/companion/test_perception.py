@@ -130,8 +130,8 @@ def test_negative_margin_forgets_older_copies_of_the_surface_a_beam_hits_now():
     mem = PointMemory(memory_s=10.0, max_points=100, voxel_m=0.1)
     mem.add(np.array([[3.0, 0.0], [0.0, 3.5]]), time_s=0.0)
     origin = np.zeros(2)
-    # beams ending 0.2 m short of each point: one positive margin keeps both; -0.3 forgets
-    # the north one (a drifted copy of the trunk hit at 2.8 m), and one 0.5 m behind stays
+    # beams ending 0.2 m (north) and 0.5 m (east) short of the points: +0.3 keeps both; -0.3
+    # forgets the north one (a drifted copy of the trunk hit at 2.8 m), the east one stays
     beams = np.array([0.0, 0.5 * math.pi]), np.array([2.8, 3.0])
     assert mem.forget_seen_through(origin, *beams, 0.3) == 0
     assert mem.forget_seen_through(origin, *beams, -0.3) == 1

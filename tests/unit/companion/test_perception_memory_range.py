@@ -17,6 +17,16 @@ def test_no_return_beam_clears_only_up_to_range_max():
     np.testing.assert_allclose(mem.points(1.0), [[15.0, 0.0]])
 
 
+def test_no_return_beam_with_a_negative_margin_still_stops_at_range_max():
+    mem = PointMemory(memory_s=10.0, max_points=100, voxel_m=0.1)
+    mem.add(np.array([[10.2, 0.0]]), time_s=0.0)  # 0.2 m beyond the sensor's range
+    assert mem.forget_seen_through(np.zeros(2), np.array([0.0]), np.array([math.inf]), -0.3,
+                                   range_max_m=10.0) == 0
+    # a beam that hit something at 10 m forgets it (an older copy of that surface)
+    assert mem.forget_seen_through(np.zeros(2), np.array([0.0]), np.array([10.0]), -0.3,
+                                   range_max_m=10.0) == 1
+
+
 def test_perception_keeps_points_beyond_the_lidar_range():
     perception = Perception()
     bearings = np.radians(np.arange(0.0, 360.0, 5.0))  # (72,)

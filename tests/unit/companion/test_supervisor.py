@@ -92,6 +92,17 @@ def test_takeoff_ends_when_the_autopilot_ends_it_from_half_the_altitude():
     assert d.transition.reason == "reason=autopilot_takeoff_done alt_m=1.10"
 
 
+def test_a_hold_after_the_pilot_took_the_takeoff_over_ends_nothing():
+    sup = Supervisor(SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0))
+    ground = dict(mode=Mode.OTHER, armed=False, in_air=False, pos_ned_m=np.zeros(3))
+    sup.step(obs(0.0, **ground))
+    sup.step(obs(0.1, **ground))
+    sup.step(obs(0.2, **dict(ground, armed=True)))
+    air = dict(ground, armed=True, in_air=True, pos_ned_m=np.array([0, 0, -1.5]))
+    for t, mode in ((3.0, Mode.TAKEOFF), (3.5, Mode.OTHER), (4.0, Mode.HOLD)):
+        assert sup.step(obs(t, **dict(air, mode=mode))).state is State.TAKEOFF
+
+
 def test_without_auto_takeoff_waits_for_pilot_airborne():
     sup = Supervisor(SupervisorParams(auto_arm_takeoff=False))
     ground = dict(mode=Mode.OTHER, armed=False, in_air=False)

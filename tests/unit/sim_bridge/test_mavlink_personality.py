@@ -132,8 +132,7 @@ def test_px4_any_mode_while_disarmed_and_takeoff_selects_takeoff():
     assert _ack(_cmd(ap, 400, 1)).result == 0
     _run(ap, px4.PX4_TAKEOFF_SPOOL_S - 0.2)
     assert ap.sim.vehicle.on_ground  # spooling up
-    while ap.mode == px4.TAKEOFF:
-        _run(ap, DT)
+    _run_while_taking_off(ap)
     # AUTO.TAKEOFF ends 0.8 m (NAV_MC_ALT_RAD) short of 2 m; the climb goes on in AUTO.LOITER
     assert ap.mode == px4.HOLD and ap.sim.vehicle.alt_m == pytest.approx(1.2, abs=0.05)
     _run(ap, 6.0)
@@ -142,18 +141,44 @@ def test_px4_any_mode_while_disarmed_and_takeoff_selects_takeoff():
     assert _ack(_cmd(ap, 176, 129, 3)).result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 
 
+def _run_while_taking_off(ap, timeout_s=15.0):
+    for _ in range(round(timeout_s / DT)):
+        if ap.mode != px4.TAKEOFF:
+            return
+        _run(ap, DT)
+    raise AssertionError(f"still in AUTO.TAKEOFF after {timeout_s} s")
+
+
+def _take_off_px4(ap, alt_m):
+    _run(ap, 0.6)
+    _cmd(ap, 22, math.nan, 0, 0, math.nan, math.nan, math.nan, 488.0 + alt_m)
+    _cmd(ap, 400, 1)
+
+
 def test_px4_offboard_after_the_takeoff_mode_ends_the_climb_where_it_is():
     ap = _make("px4")
-    _run(ap, 0.6)
-    _cmd(ap, 22, math.nan, 0, 0, math.nan, math.nan, math.nan, 488.0 + 2.0)
-    _cmd(ap, 400, 1)
-    while ap.mode == px4.TAKEOFF:
-        _run(ap, DT)
+    _take_off_px4(ap, 2.0)
+    _run_while_taking_off(ap)
     _vel_sp(ap, 0.0, 0.0, 0.0)
     assert _ack(_cmd(ap, 176, 1, 6)).result == 0 and ap.mode == px4.OFFBOARD
     _run(ap, 3.0, every=lambda i: i % 10 == 0 and _vel_sp(ap, 0.0, 0.0, 0.0))
     # the setpoints fly it (stopping within its lag), not the climb to 2 m
     assert ap.sim.vehicle.alt_m < 1.5 and abs(ap.sim.vehicle.vel_ned_m_s[2]) < 0.05
+
+
+def test_px4_hold_selected_during_the_takeoff_stops_the_climb_and_a_short_one_ends_at_half():
+    ap = _make("px4")
+    _take_off_px4(ap, 3.0)
+    _run(ap, px4.PX4_TAKEOFF_SPOOL_S + 1.5)
+    assert ap.mode == px4.TAKEOFF and 0.3 < ap.sim.vehicle.alt_m < 2.0
+    assert _ack(_cmd(ap, 176, 29, 4, 3)).result == 0 and ap.mode == px4.HOLD
+    _run(ap, 3.0)
+    assert ap.sim.vehicle.alt_m < 2.1 and abs(ap.sim.vehicle.vel_ned_m_s[2]) < 0.05
+    short = _make("px4")
+    _take_off_px4(short, 0.6)  # shorter than NAV_MC_ALT_RAD: done at half of it
+    _run(short, px4.PX4_TAKEOFF_SPOOL_S)
+    _run_while_taking_off(short)
+    assert short.sim.vehicle.alt_m == pytest.approx(0.3, abs=0.05)
 
 
 def test_px4_rejects_frames_other_than_1_and_8_and_nan():
