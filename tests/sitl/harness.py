@@ -74,8 +74,7 @@ class SitlFlight:
                 "workdir": str(self.workdir)}
 
     def tail(self) -> str:
-        err = self.workdir / "companion.err"
-        return err.read_text()[-3000:] if err.is_file() else ""
+        return daemon_log_tail(self.workdir)
 
     def link_loss_param(self) -> tuple[str, float] | None:
         """The autopilot's link-loss timeout as the daemon read it from the firmware (its
@@ -83,6 +82,12 @@ class SitlFlight:
         out = self.workdir / "companion.out"
         found = _PARAM_READ.search(out.read_text()) if out.is_file() else None
         return None if found is None else (found[1], float(found[2]))
+
+
+def daemon_log_tail(workdir: Path) -> str:
+    """The end of a flight's daemon log (its stderr), "" when there is none."""
+    err = workdir / "companion.err"
+    return err.read_text()[-3000:] if err.is_file() else ""
 
 
 _PARAM_READ = re.compile(r"autopilot param (\w+)=([0-9.]+) s: a link loss coasts")

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from sim_bridge.sitl.firmware import missing_reason
+from tests.sitl.harness import daemon_log_tail
 
 REPO = Path(__file__).resolve().parents[2]
 GROUPS = ("px4", "arducopter")
@@ -68,16 +69,10 @@ def _table(path: Path) -> str:
     for r in rows:
         if r["rc"] != 0 and r.get("workdir"):
             lines += ["", f"{r['firmware']} {r['target']} {r['world']}: exit code {r['rc']} "
-                      "(some tests expect one), the daemon's last log lines:",
-                      _log_tail(Path(r["workdir"]) / "companion.err")]
+                      "(some tests expect one), the end of the daemon's log:"]
+            tail = daemon_log_tail(Path(r["workdir"])) or f"(no log in {r['workdir']})"
+            lines += ["  " + line for line in tail.splitlines()]
     return "\n".join(lines)
-
-
-def _log_tail(path: Path, lines: int = 25) -> str:
-    """A flight's last log lines, so that CI's output says why it exited without its files."""
-    if not path.is_file():
-        return f"  ({path} missing)"
-    return "\n".join("  " + line for line in path.read_text().splitlines()[-lines:])
 
 
 def main(argv: list[str]) -> int:
