@@ -32,20 +32,24 @@ GROUPS = ("px4", "arducopter")
 RESULTS_ENV = "SCP_SITL_RESULTS"
 
 
-def _pump(name: str, proc: subprocess.Popen) -> None:
+def _pump(name: str, proc: subprocess.Popen, failures: list[str]) -> None:
     for line in proc.stdout:
         print(f"[{name}] {line}", end="", flush=True)
+        if line.startswith(("FAILED ", "ERROR ")):
+            failures.append(f"[{name}] {line.rstrip()}")
 
 
-def _run(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str]) -> dict[str, int]:
-    """The parts' pytest processes side by side; their exit codes."""
+def _run(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
+         failures: list[str]) -> dict[str, int]:
+    """The parts' pytest processes side by side; their exit codes. Their failed tests' summary
+    lines are appended to ``failures``."""
     procs = {}
     for name, args in parts.items():
         procs[name] = subprocess.Popen(
-            [sys.executable, "-m", "pytest", "-q", "-m", "sitl", "-p", "no:cacheprovider",
+            [sys.executable, "-m", "pytest", "-q", "-m", "sitl", "-p", "no:cacheprovider", "-rfE",
              "--basetemp", str((out / name).resolve()), *args, *argv],
             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    threads = [threading.Thread(target=_pump, args=(n, p)) for n, p in procs.items()]
+    threads = [threading.Thread(target=_pump, args=(n, p, failures)) for n, p in procs.items()]
     for t in threads:
         t.start()
     codes = {n: p.wait() for n, p in procs.items()}
@@ -88,10 +92,13 @@ def main(argv: list[str]) -> int:
     flights.unlink(missing_ok=True)
     env = dict(os.environ, **{RESULTS_ENV: str(flights.resolve())})
     start = time.monotonic()
-    codes = _run({g: ["-k", g, "tests/conformance"] for g in GROUPS}, out, env, argv)
-    codes |= _run({"flights": ["tests/sitl"]}, out, env, argv)
+    failures: list[str] = []
+    codes = _run({g: ["-k", g, "tests/conformance"] for g in GROUPS}, out, env, argv, failures)
+    codes |= _run({"flights": ["tests/sitl"]}, out, env, argv, failures)
     print(f"\ntest-sitl: {time.monotonic() - start:.0f} s, exit codes {codes}")
     print(_table(flights))
+    if failures:
+        print("\nfailed tests:\n" + "\n".join(failures))
     return max(codes.values())
 
 
