@@ -9,6 +9,12 @@ two cores) starved PX4 SIH's sensors and it failed safe. Output lines are prefix
 part's name; the flights' figures are collected in OUT/flights.jsonl and printed as a table at
 the end.
 
+Real firmware is not deterministic (PX4 SIH's estimate wanders, the machine's load delays
+its sensors), so a part whose tests failed runs once more: a conformance group whole (its
+scenarios build on each other), the flights only those that failed. The exit code is the
+second run's; what failed only once is listed as flaky at the end, what failed twice as
+failed, each with pytest's summary line.
+
     python -m tests.sitl.run_all [--out DIR] [pytest arguments...]
 
 Exits 0 with a message when the firmware (``../shared/sitl``) or root is not available.
@@ -22,6 +28,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from sim_bridge.sitl.firmware import missing_reason
@@ -30,26 +37,28 @@ from tests.sitl.harness import daemon_log_tail
 REPO = Path(__file__).resolve().parents[2]
 GROUPS = ("px4", "arducopter")
 RESULTS_ENV = "SCP_SITL_RESULTS"
+PYTEST_TESTS_FAILED = 1  # pytest's exit code when tests ran and some failed
 
 
 def _pump(name: str, proc: subprocess.Popen, failures: list[str]) -> None:
     for line in proc.stdout:
         print(f"[{name}] {line}", end="", flush=True)
         if line.startswith(("FAILED ", "ERROR ")):
-            failures.append(f"[{name}] {line.rstrip()}")
+            failures.append(line.rstrip())
 
 
 def _run(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
-         failures: list[str]) -> dict[str, int]:
-    """The parts' pytest processes side by side; their exit codes. Their failed tests' summary
-    lines are appended to ``failures``."""
+         failures: dict[str, list[str]]) -> dict[str, int]:
+    """The parts' pytest processes side by side; their exit codes. Each part's failed tests'
+    summary lines (``pytest -rfE``) go to ``failures[part]``."""
     procs = {}
     for name, args in parts.items():
         procs[name] = subprocess.Popen(
             [sys.executable, "-m", "pytest", "-q", "-m", "sitl", "-p", "no:cacheprovider", "-rfE",
              "--basetemp", str((out / name).resolve()), *args, *argv],
             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    threads = [threading.Thread(target=_pump, args=(n, p, failures)) for n, p in procs.items()]
+    threads = [threading.Thread(target=_pump, args=(n, p, failures.setdefault(n, [])))
+               for n, p in procs.items()]
     for t in threads:
         t.start()
     codes = {n: p.wait() for n, p in procs.items()}
@@ -58,16 +67,51 @@ def _run(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
     return codes
 
 
+def failed_node_ids(summary_lines: list[str]) -> list[str]:
+    """The node ids of ``pytest -rfE`` summary lines ("FAILED <id> - <message>")."""
+    return [line.partition(" ")[2].split(" - ", 1)[0] for line in summary_lines]
+
+
+def _with_rerun(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
+                rerun_args: Callable[[list[str], list[str]], list[str]],
+                report: dict[str, list[str]]) -> dict[str, int]:
+    """Run the parts; a part whose tests failed (pytest exit 1) runs once more with
+    ``rerun_args(its args, its failed node ids)``, and its code is the rerun's. Summary lines
+    go to ``report["flaky"]`` (failed once) and ``report["failed"]`` (failed in the last run)."""
+    failures: dict[str, list[str]] = {}
+    codes = _run(parts, out, env, argv, failures)
+    again = {n: rerun_args(parts[n], failed_node_ids(failures[n]))
+             for n, c in codes.items() if c == PYTEST_TESTS_FAILED and failures[n]}
+    for n in set(parts) - set(again):
+        report["failed"] += [f"[{n}] {line}" for line in failures[n]]
+    if not again:
+        return codes
+    print(f"\ntest-sitl: once more, the parts whose tests failed: {sorted(again)}", flush=True)
+    rerun: dict[str, list[str]] = {}
+    codes |= {n.removesuffix("-rerun"): c for n, c in _run(
+        {f"{n}-rerun": args for n, args in again.items()}, out, env, argv, rerun).items()}
+    for n in again:
+        still = rerun[f"{n}-rerun"]
+        report["failed"] += [f"[{n}-rerun] {line}" for line in still]
+        report["flaky"] += [f"[{n}] {line}" for line in failures[n]
+                            if failed_node_ids([line])[0] not in failed_node_ids(still)]
+    return codes
+
+
 def _table(path: Path) -> str:
     if not path.is_file():
         return "no flights recorded"
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    head = ("firmware", "target", "world", "guid_timeout_s", "rc", "reason", "reached",
+    seen: dict[tuple, int] = {}
+    for r in rows:  # a flight flown again (its first attempt failed) is its second row
+        key = tuple(str(r.get(k)) for k in ("firmware", "target", "world", "guid_timeout_s"))
+        seen[key] = r["attempt"] = seen.get(key, 0) + 1
+    head = ("firmware", "target", "world", "guid_timeout_s", "attempt", "rc", "reason", "reached",
             "flight_time_s", "avg_speed_mps", "path_length_m", "truth_min_clearance_m",
             "daemon_min_clearance_m", "collisions")
     lines = [" | ".join(head)]
     for r in sorted(rows, key=lambda r: (r["firmware"], r["world"], str(r["guid_timeout_s"]),
-                                            r["target"])):
+                                            r["target"], r["attempt"])):
         lines.append(" | ".join(str(round(v, 3) if isinstance(v, float) else v)
                                 for v in (r.get(k) for k in head)))
     for r in rows:
@@ -92,13 +136,19 @@ def main(argv: list[str]) -> int:
     flights.unlink(missing_ok=True)
     env = dict(os.environ, **{RESULTS_ENV: str(flights.resolve())})
     start = time.monotonic()
-    failures: list[str] = []
-    codes = _run({g: ["-k", g, "tests/conformance"] for g in GROUPS}, out, env, argv, failures)
-    codes |= _run({"flights": ["tests/sitl"]}, out, env, argv, failures)
+    report: dict[str, list[str]] = {"flaky": [], "failed": []}
+    # the conformance scenarios build on each other: a group runs again whole
+    codes = _with_rerun({g: ["-k", g, "tests/conformance"] for g in GROUPS}, out, env, argv,
+                        lambda args, ids: args, report)
+    # each flight stands alone: only the failed ones fly again
+    codes |= _with_rerun({"flights": ["tests/sitl"]}, out, env, argv, lambda args, ids: ids,
+                         report)
     print(f"\ntest-sitl: {time.monotonic() - start:.0f} s, exit codes {codes}")
     print(_table(flights))
-    if failures:
-        print("\nfailed tests:\n" + "\n".join(failures))
+    if report["flaky"]:
+        print("\nfailed, then passed when run again (flaky):\n" + "\n".join(report["flaky"]))
+    if report["failed"]:
+        print("\nfailed:\n" + "\n".join(report["failed"]))
     return max(codes.values())
 
 
