@@ -199,8 +199,10 @@ class Autopilot(ABC):
         """Take off to alt_m above home (armed, on the ground)."""
 
     def cancel_mode_request(self) -> None:
-        """The pilot took over: never re-send an unanswered mode request of ours."""
+        """The pilot took over: never re-send an unanswered mode request or takeoff of ours
+        (NAV_TAKEOFF puts PX4 in AUTO.TAKEOFF)."""
         self.commands.cancel(mavlink.MAV_CMD_DO_SET_MODE)
+        self.commands.cancel(mavlink.MAV_CMD_NAV_TAKEOFF)
 
     def release(self) -> PendingCommand:
         """Leaving offboard control for any reason: stop, then let the autopilot hold."""

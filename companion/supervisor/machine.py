@@ -18,7 +18,9 @@ is testable with hand-made observations.
     lost: BRAKING, no hold asked, then DESCENDING straight down to land before the
     autopilot's own failsafe lands blind; back to FLYING when the position returns), any
     engaged state -> PILOT (mode taken away:
-    position_lost when the position was invalid, the autopilot's failsafe), LINK_LOST or
+    position_lost when the position was invalid, the autopilot's failsafe), and TAKEOFF ->
+    PILOT once the autopilot climbs in its takeoff mode (a pilot mode, Land, or Hold after
+    GUIDED; PX4's Hold after AUTO.TAKEOFF is its hand-over), LINK_LOST or
     DISARMED (the vehicle disarmed or landed under us: crash, kill switch); FLYING ->
     GEOFENCE; FLYING / GUARD -> NO_PROGRESS (no_progress_s without getting no_progress_m
     closer to the current waypoint: a goal the planner cannot reach, hovered at).
@@ -121,6 +123,8 @@ TERMINAL = frozenset(
 # asked for (or PX4's hold after AUTO.TAKEOFF), PX4's AUTO.TAKEOFF itself. Anything else is
 # the pilot's choice.
 _ENGAGE_MODES = frozenset({Mode.OFFBOARD, Mode.HOLD, Mode.TAKEOFF})
+# The modes an autopilot takes off in: PX4 AUTO.TAKEOFF, ArduPilot GUIDED
+_CLIMB_MODES = frozenset({Mode.TAKEOFF, Mode.OFFBOARD})
 # How far short of its target an autopilot may end its takeoff: PX4's NAV_MC_ALT_RAD (0.8 m,
 # by its own estimate), and 0.3 m for where our altitude puts it against that
 TAKEOFF_HANDOVER_M = 1.1
@@ -309,6 +313,7 @@ class Supervisor:
         self._stale_offboard = False  # OFFBOARD found at start: not ours until selected again
         self._has_engaged = False  # once we commanded, never arm or take off again
         self._autopilot_takeoff = False  # in TAKEOFF: its takeoff mode, then nothing but Hold
+        self._climb_mode: Mode | None = None  # in TAKEOFF: the mode the autopilot climbs in
         self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
         self.limits = params.limits  # in effect: link_loss_coast_s at least the autopilot's
@@ -343,6 +348,7 @@ class Supervisor:
         self._has_engaged = self._has_engaged or to in ENGAGED
         if to is State.TAKEOFF:
             self._autopilot_takeoff = False
+            self._climb_mode = obs.mode if obs.armed and obs.mode in _CLIMB_MODES else None
         if to not in (State.FLYING, State.GUARD):
             self._progress = None  # braking / holding is no failure to progress
         if to not in (State.PRESTREAM, State.ENGAGING):
@@ -482,7 +488,8 @@ class Supervisor:
                        alt_m=f"{self._alt_m(obs):.2f}")
             return Setpoint.NONE
 
-        if s in ENGAGED and self._pilot_took_over(obs):
+        if (s in ENGAGED and self._pilot_took_over(obs)) or (
+                s is State.TAKEOFF and self._takeoff_taken_over(obs)):
             self._requests.append(Request.CANCEL_MODE)
             if obs.position_fault is not None:
                 # the autopilot's own failsafe (ArduCopter's EKF failsafe: LAND; PX4's: Land /
@@ -508,6 +515,20 @@ class Supervisor:
         if self.state is State.HOLDING:
             return obs.mode not in (Mode.HOLD, Mode.OFFBOARD)
         return obs.mode is not Mode.OFFBOARD
+
+    def _takeoff_taken_over(self, obs: Observation) -> bool:
+        """In TAKEOFF, once the autopilot climbs in its takeoff mode (PX4 AUTO.TAKEOFF,
+        ArduPilot GUIDED, armed), a mode it would not choose itself: a pilot mode or Land, or
+        Hold after GUIDED (Copter takes off and stays in GUIDED). Hold after AUTO.TAKEOFF is
+        PX4's own hand-over (``_s_takeoff``)."""
+        if obs.armed and obs.mode in _CLIMB_MODES:
+            self._climb_mode = obs.mode
+            return False
+        if self._climb_mode is None:
+            return False
+        if obs.mode is Mode.HOLD:
+            return self._climb_mode is Mode.OFFBOARD
+        return obs.mode in (Mode.OTHER, Mode.LAND)
 
     # ------------------------------------------------------------------ per-state handlers
     def _s_wait_link(self, obs: Observation) -> Setpoint:

@@ -9,10 +9,11 @@ from companion.supervisor import State, SupervisorParams
 from tests.unit.companion import test_daemon as td
 
 MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_NAV_TAKEOFF = 22
 
 
-def mode_commands(link):
-    return [m for m in link.commands() if m.fields["command"] == MAV_CMD_DO_SET_MODE]
+def mode_commands(link, command=MAV_CMD_DO_SET_MODE):
+    return [m for m in link.commands() if m.fields["command"] == command]
 
 
 def test_pilot_takeover_while_engaging_cancels_the_mode_request(monkeypatch):
@@ -56,3 +57,19 @@ def test_cancelled_command_is_not_resent():
     assert len(mode_commands(link)) == 1
     assert pending.state == "cancelled" and "cancelled" in pending.describe()
     assert not ap.commands.busy
+
+
+def test_a_takeover_cancels_an_unanswered_takeoff_too():
+    """PX4's NAV_TAKEOFF is a mode change (AUTO.TAKEOFF): a retry after the pilot's POSCTL
+    would take the vehicle back."""
+    t = [0.0]
+    link = FakeLink("px4", clock=lambda: t[0])
+    ap = make_autopilot(link, "px4", AutopilotParams(command_timeout_s=0.5),
+                        clock=lambda: t[0])
+    pending = ap.request_takeoff(1.5)
+    ap.cancel_mode_request()
+    for i in range(1, 20):
+        t[0] = 0.25 * i
+        ap.tick(t[0])
+    assert len(mode_commands(link, MAV_CMD_NAV_TAKEOFF)) == 1
+    assert pending.state == "cancelled"

@@ -92,15 +92,84 @@ def test_takeoff_ends_when_the_autopilot_ends_it_from_half_the_altitude():
     assert d.transition.reason == "reason=autopilot_takeoff_done alt_m=1.10"
 
 
-def test_a_hold_after_the_pilot_took_the_takeoff_over_ends_nothing():
-    sup = Supervisor(SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0))
-    ground = dict(mode=Mode.OTHER, armed=False, in_air=False, pos_ned_m=np.zeros(3))
+def _in_takeoff(params: SupervisorParams | None = None, mode: Mode = Mode.OTHER) -> Supervisor:
+    """A supervisor that armed the vehicle (on the ground, in ``mode``) and asked for takeoff."""
+    sup = Supervisor(params or SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0))
+    ground = dict(mode=mode, armed=False, in_air=False, pos_ned_m=np.zeros(3))
     sup.step(obs(0.0, **ground))
     sup.step(obs(0.1, **ground))
-    sup.step(obs(0.2, **dict(ground, armed=True)))
-    air = dict(ground, armed=True, in_air=True, pos_ned_m=np.array([0, 0, -1.5]))
-    for t, mode in ((3.0, Mode.TAKEOFF), (3.5, Mode.OTHER), (4.0, Mode.HOLD)):
-        assert sup.step(obs(t, **dict(air, mode=mode))).state is State.TAKEOFF
+    assert sup.step(obs(0.2, **ground)).requests == (Request.ARM,)
+    d = sup.step(obs(0.3, **dict(ground, armed=True)))
+    assert d.state is State.TAKEOFF and d.requests == (Request.TAKEOFF,)
+    return sup
+
+
+@pytest.mark.parametrize("pilot_mode", [Mode.OTHER, Mode.LAND])
+def test_a_pilot_mode_during_the_autopilots_takeoff_is_a_takeover(pilot_mode):
+    """PX4: AUTO.TAKEOFF, then the pilot's POSCTL or Land: ours no more, even when it comes
+    down again (no second takeoff), and the Hold that may follow ends nothing."""
+    sup = _in_takeoff()
+    air = dict(armed=True, in_air=True, pos_ned_m=np.array([0, 0, -1.5]))
+    assert sup.step(obs(3.0, **dict(air, mode=Mode.TAKEOFF))).state is State.TAKEOFF
+    d = sup.step(obs(3.5, **dict(air, mode=pilot_mode)))
+    assert d.state is State.PILOT and d.exit_reason == "pilot_takeover"
+    assert d.requests == (Request.CANCEL_MODE,) and d.setpoint is Setpoint.NONE
+    assert d.transition.reason == f"reason=pilot_takeover mode={pilot_mode.value}"
+    landed = dict(air, in_air=False, pos_ned_m=np.zeros(3))
+    for t, kw in ((4.0, dict(air, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -1.9]))),
+                  (9.0, dict(landed, mode=pilot_mode)), (12.0, dict(landed, mode=Mode.HOLD))):
+        d = sup.step(obs(t, **kw))
+        assert d.state is State.PILOT and d.requests == () and d.setpoint is Setpoint.NONE
+
+
+def test_hold_during_a_guided_takeoff_is_the_pilots():
+    """ArduCopter takes off in GUIDED and stays in it: a LOITER at 95 % of the altitude is the
+    pilot's, not a takeoff done (which would ask for GUIDED again)."""
+    sup = _in_takeoff(mode=Mode.OFFBOARD)
+    air = dict(armed=True, in_air=True, mode=Mode.OFFBOARD)
+    assert sup.step(obs(2.0, **dict(air, pos_ned_m=np.array([0, 0, -1.0])))).state \
+        is State.TAKEOFF
+    d = sup.step(obs(3.0, **dict(air, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -1.9]))))
+    assert d.state is State.PILOT and d.requests == (Request.CANCEL_MODE,)
+
+
+def test_a_pilot_mode_before_a_guided_takeoff_leaves_the_vehicle_to_the_pilot():
+    """Armed in GUIDED on the ground, the pilot selects LOITER: no GUIDED asked again."""
+    sup = _in_takeoff(mode=Mode.OFFBOARD)
+    d = sup.step(obs(0.5, mode=Mode.HOLD, armed=True, in_air=False, pos_ned_m=np.zeros(3)))
+    assert d.state is State.PILOT and d.requests == (Request.CANCEL_MODE,)
+    d = sup.step(obs(5.0, mode=Mode.HOLD, armed=True, in_air=False, pos_ned_m=np.zeros(3)))
+    assert d.requests == ()
+
+
+def test_modes_before_the_autopilot_climbs_are_no_takeover():
+    """Until its takeoff mode is seen, the mode is what arming left (PX4: Hold or a pilot
+    mode on the ground; HEARTBEAT may lag the climb): the takeoff is asked again."""
+    sup = _in_takeoff(mode=Mode.HOLD)
+    d = sup.step(obs(1.5, mode=Mode.OTHER, armed=True, in_air=False, pos_ned_m=np.zeros(3)))
+    assert d.state is State.TAKEOFF and d.requests == (Request.TAKEOFF,)
+    d = sup.step(obs(2.0, mode=Mode.HOLD, armed=True, in_air=True,
+                     pos_ned_m=np.array([0, 0, -0.4])))
+    assert d.state is State.TAKEOFF and d.requests == ()
+
+
+def test_a_takeoff_taken_over_is_flown_again_when_the_pilot_hands_it_back():
+    sup = _in_takeoff(SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0,
+                                       reengage_after_pilot=True))
+    air = dict(armed=True, in_air=True, pos_ned_m=np.array([0, 0, -1.5]))
+    sup.step(obs(3.0, **dict(air, mode=Mode.TAKEOFF)))
+    d = sup.step(obs(3.5, **dict(air, mode=Mode.OTHER)))
+    assert d.state is State.WAIT_DATA and d.requests == (Request.CANCEL_MODE,)
+    assert sup.step(obs(5.0, **dict(air, mode=Mode.OTHER))).state is State.WAIT_DATA
+    assert sup.step(obs(6.0, **dict(air, mode=Mode.OFFBOARD))).state is State.FLYING
+
+
+def test_the_autopilots_land_failsafe_during_takeoff_is_position_lost():
+    sup = _in_takeoff()
+    air = dict(armed=True, in_air=True, pos_ned_m=np.array([0, 0, -1.5]))
+    sup.step(obs(3.0, **dict(air, mode=Mode.TAKEOFF)))
+    d = sup.step(obs(3.5, **dict(air, mode=Mode.LAND, position_fault="gps_no_fix")))
+    assert d.state is State.PILOT and d.exit_reason == "position_lost"
 
 
 def test_without_auto_takeoff_waits_for_pilot_airborne():
