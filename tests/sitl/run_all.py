@@ -134,7 +134,8 @@ def main(argv: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     flights = out / "flights.jsonl"
     flights.unlink(missing_ok=True)
-    env = dict(os.environ, **{RESULTS_ENV: str(flights.resolve())})
+    # COLUMNS: pytest cuts its summary lines (the assertion's message) to the terminal's width
+    env = dict(os.environ, COLUMNS="240", **{RESULTS_ENV: str(flights.resolve())})
     start = time.monotonic()
     report: dict[str, list[str]] = {"flaky": [], "failed": []}
     # the conformance scenarios build on each other: a group runs again whole
