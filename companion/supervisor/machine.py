@@ -18,10 +18,10 @@ is testable with hand-made observations.
     lost: BRAKING, no hold asked, then DESCENDING straight down to land before the
     autopilot's own failsafe lands blind; back to FLYING when the position returns), any
     engaged state -> PILOT (mode taken away:
-    position_lost when the position was invalid, the autopilot's failsafe), and TAKEOFF ->
-    PILOT once the autopilot climbs in its takeoff mode (a pilot mode, Land, or Hold after
-    GUIDED; PX4's Hold after AUTO.TAKEOFF is its hand-over), LINK_LOST or
-    DISARMED (the vehicle disarmed or landed under us: crash, kill switch); FLYING ->
+    position_lost when the position was invalid, the autopilot's failsafe), LINK_LOST or
+    DISARMED (the vehicle disarmed or landed under us: crash, kill switch); TAKEOFF -> PILOT
+    once armed in the autopilot's takeoff mode (a pilot mode, Land, or Hold after GUIDED;
+    PX4's Hold after AUTO.TAKEOFF is its hand-over); FLYING ->
     GEOFENCE; FLYING / GUARD -> NO_PROGRESS (no_progress_s without getting no_progress_m
     closer to the current waypoint: a goal the planner cannot reach, hovered at).
     WAIT_DATA also waits until every waypoint is placed (lat/lon ones need HOME_POSITION)
@@ -123,7 +123,7 @@ TERMINAL = frozenset(
 # asked for (or PX4's hold after AUTO.TAKEOFF), PX4's AUTO.TAKEOFF itself. Anything else is
 # the pilot's choice.
 _ENGAGE_MODES = frozenset({Mode.OFFBOARD, Mode.HOLD, Mode.TAKEOFF})
-# The modes an autopilot takes off in: PX4 AUTO.TAKEOFF, ArduPilot GUIDED
+# The modes an autopilot takes off in: PX4 AUTO.TAKEOFF, ArduPilot GUIDED (Mode.OFFBOARD)
 _CLIMB_MODES = frozenset({Mode.TAKEOFF, Mode.OFFBOARD})
 # How far short of its target an autopilot may end its takeoff: PX4's NAV_MC_ALT_RAD (0.8 m,
 # by its own estimate), and 0.3 m for where our altitude puts it against that
@@ -517,14 +517,15 @@ class Supervisor:
         return obs.mode is not Mode.OFFBOARD
 
     def _takeoff_taken_over(self, obs: Observation) -> bool:
-        """In TAKEOFF, once the autopilot climbs in its takeoff mode (PX4 AUTO.TAKEOFF,
-        ArduPilot GUIDED, armed), a mode it would not choose itself: a pilot mode or Land, or
-        Hold after GUIDED (Copter takes off and stays in GUIDED). Hold after AUTO.TAKEOFF is
-        PX4's own hand-over (``_s_takeoff``)."""
+        """In TAKEOFF, once armed in the autopilot's takeoff mode (PX4 AUTO.TAKEOFF,
+        ArduPilot GUIDED), a mode it would not choose itself: a pilot mode or Land, or Hold
+        after GUIDED (Copter takes off and stays in GUIDED). Hold after AUTO.TAKEOFF is PX4's
+        own hand-over (``_s_takeoff``). The autopilot's own failsafes (Land, RTL) count too:
+        nothing to fight either. Disarmed: ``_s_takeoff``'s to judge."""
         if obs.armed and obs.mode in _CLIMB_MODES:
             self._climb_mode = obs.mode
             return False
-        if self._climb_mode is None:
+        if self._climb_mode is None or not obs.armed:
             return False
         if obs.mode is Mode.HOLD:
             return self._climb_mode is Mode.OFFBOARD
@@ -543,7 +544,7 @@ class Supervisor:
             return Setpoint.NONE
         ctx = {"odom_age_s": f"{obs.odometry_age_s:.2f}", "scan_age_s": f"{obs.scan_age_s:.2f}"}
         if self._pilot_waiting:
-            if obs.mode is Mode.OFFBOARD:
+            if obs.mode is Mode.OFFBOARD and obs.armed and obs.in_air:
                 self._pilot_waiting = False
                 self._go(obs, State.FLYING, "pilot_handed_back", **ctx)
                 return self._s_flying(obs)

@@ -12,8 +12,8 @@ the end.
 Real firmware is not deterministic (PX4 SIH's estimate wanders, the machine's load delays
 its sensors), so a part whose tests failed runs once more: a conformance group whole (its
 scenarios build on each other), the flights only those that failed. The exit code is the
-second run's; what failed only once is listed as flaky at the end, what failed twice as
-failed, each with pytest's summary line.
+second run's; the end of the output lists what failed only once as flaky and what failed
+in its last run as failed, each with pytest's summary line.
 
     python -m tests.sitl.run_all [--out DIR] [pytest arguments...]
 
@@ -31,19 +31,24 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
+
 from sim_bridge.sitl.firmware import missing_reason
 from tests.sitl.harness import daemon_log_tail
 
 REPO = Path(__file__).resolve().parents[2]
 GROUPS = ("px4", "arducopter")
 RESULTS_ENV = "SCP_SITL_RESULTS"
-PYTEST_TESTS_FAILED = 1  # pytest's exit code when tests ran and some failed
 
 
 def _pump(name: str, proc: subprocess.Popen, failures: list[str]) -> None:
+    """Echo a part's output; its failed tests' lines of pytest's short test summary (not the
+    "ERROR" log records a failure report may hold) go to ``failures``."""
+    in_summary = False
     for line in proc.stdout:
         print(f"[{name}] {line}", end="", flush=True)
-        if line.startswith(("FAILED ", "ERROR ")):
+        in_summary = in_summary or "short test summary info" in line
+        if in_summary and line.startswith(("FAILED ", "ERROR ")) and "::" in line:
             failures.append(line.rstrip())
 
 
@@ -54,7 +59,7 @@ def _run(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
     procs = {}
     for name, args in parts.items():
         procs[name] = subprocess.Popen(
-            [sys.executable, "-m", "pytest", "-q", "-m", "sitl", "-p", "no:cacheprovider", "-rfE",
+            [sys.executable, "-m", "pytest", "-q", "-m", "sitl", "-p", "no:cacheprovider",
              "--basetemp", str((out / name).resolve()), *args, *argv],
             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     threads = [threading.Thread(target=_pump, args=(n, p, failures.setdefault(n, [])))
@@ -68,8 +73,10 @@ def _run(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
 
 
 def failed_node_ids(summary_lines: list[str]) -> list[str]:
-    """The node ids of ``pytest -rfE`` summary lines ("FAILED <id> - <message>")."""
-    return [line.partition(" ")[2].split(" - ", 1)[0] for line in summary_lines]
+    """The node ids of pytest's summary lines ("FAILED <id> - <message>"), each once (a test
+    can fail in its call and error in its teardown)."""
+    return list(dict.fromkeys(line.partition(" ")[2].split(" - ", 1)[0]
+                              for line in summary_lines))
 
 
 def _with_rerun(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
@@ -81,7 +88,7 @@ def _with_rerun(parts: dict[str, list[str]], out: Path, env: dict, argv: list[st
     failures: dict[str, list[str]] = {}
     codes = _run(parts, out, env, argv, failures)
     again = {n: rerun_args(parts[n], failed_node_ids(failures[n]))
-             for n, c in codes.items() if c == PYTEST_TESTS_FAILED and failures[n]}
+             for n, c in codes.items() if c == pytest.ExitCode.TESTS_FAILED and failures[n]}
     for n in set(parts) - set(again):
         report["failed"] += [f"[{n}] {line}" for line in failures[n]]
     if not again:
@@ -93,8 +100,13 @@ def _with_rerun(parts: dict[str, list[str]], out: Path, env: dict, argv: list[st
     for n in again:
         still = rerun[f"{n}-rerun"]
         report["failed"] += [f"[{n}-rerun] {line}" for line in still]
+        if codes[n] not in (pytest.ExitCode.OK, pytest.ExitCode.TESTS_FAILED):
+            # the rerun itself broke (killed, interrupted): the first failures stand
+            report["failed"] += [f"[{n}] {line} (rerun exit {codes[n]})" for line in failures[n]]
+            continue
+        repeated = set(failed_node_ids(still))
         report["flaky"] += [f"[{n}] {line}" for line in failures[n]
-                            if failed_node_ids([line])[0] not in failed_node_ids(still)]
+                            if failed_node_ids([line])[0] not in repeated]
     return codes
 
 
@@ -150,7 +162,8 @@ def main(argv: list[str]) -> int:
         print("\nfailed, then passed when run again (flaky):\n" + "\n".join(report["flaky"]))
     if report["failed"]:
         print("\nfailed:\n" + "\n".join(report["failed"]))
-    return max(codes.values())
+    # a part killed by a signal has a negative code: a failure too
+    return max((c if c >= 0 else 128 - c) for c in codes.values())
 
 
 if __name__ == "__main__":

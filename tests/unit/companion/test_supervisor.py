@@ -437,3 +437,24 @@ def test_a_hold_that_never_lands_is_cancelled_before_flying_on():
     d = sup.step(obs(3.6))
     assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
     assert d.requests == (Request.CANCEL_MODE,)  # the adapter stops re-sending the hold
+
+
+def test_disarmed_in_a_landing_mode_during_takeoff_is_no_takeover():
+    """Disarmed in Land (crash, kill switch): the takeoff's own disarm rule judges it."""
+    sup = _in_takeoff()
+    sup.step(obs(3.0, mode=Mode.TAKEOFF, armed=True, in_air=True,
+                 pos_ned_m=np.array([0, 0, -1.0])))
+    d = sup.step(obs(3.5, mode=Mode.LAND, armed=False, in_air=False, pos_ned_m=np.zeros(3)))
+    assert d.state is State.FAILED and d.exit_reason == "disarmed_during_takeoff"
+
+
+def test_a_takeoff_taken_over_on_the_ground_is_not_flown_from_the_ground():
+    """Handed back (GUIDED) before the pilot took off: nothing to fly until airborne."""
+    sup = _in_takeoff(SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0,
+                                       reengage_after_pilot=True), mode=Mode.OFFBOARD)
+    ground = dict(armed=True, in_air=False, pos_ned_m=np.zeros(3))
+    assert sup.step(obs(0.5, mode=Mode.HOLD, **ground)).state is State.WAIT_DATA
+    assert sup.step(obs(1.0, mode=Mode.OFFBOARD, **ground)).state is State.WAIT_DATA
+    d = sup.step(obs(3.0, mode=Mode.OFFBOARD, **dict(ground, in_air=True,
+                                                       pos_ned_m=np.array([0, 0, -1.5]))))
+    assert d.state is State.FLYING

@@ -16,6 +16,8 @@ def test_pump_collects_failed_and_errored_tests(capsys) -> None:
     failures: list[str] = []
     run_all._pump("px4", _Proc(
         "....F.\n"
+        "ERROR    asyncio:base_events.py:1 Task exception was never retrieved\n"
+        "=========================== short test summary info ============================\n"
         "FAILED tests/conformance/test_conformance.py::test_a[px4-firmware] - AssertionError: x\n"
         "ERROR tests/conformance/test_conformance.py::test_b[px4-firmware] - TimeoutError\n"
         "1 failed, 4 passed\n"), failures)
@@ -105,3 +107,20 @@ def test_the_table_numbers_a_flight_flown_again(tmp_path) -> None:
     lines = run_all._table(path).splitlines()
     assert lines[1].startswith("px4 | sitl | forest_c | None | 1 | 7 | takeoff_timeout")
     assert lines[2].startswith("px4 | sitl | forest_c | None | 2 | 0 | reached")
+
+
+def test_a_rerun_that_broke_keeps_the_first_failures_and_fails(monkeypatch, tmp_path) -> None:
+    """A rerun killed by a signal (negative code) is no pass: its part fails, and what
+    failed first is not called flaky."""
+    _scripted_run(monkeypatch, [{"flights": (1, [A]), "px4": (0, [])},
+                                {"flights-rerun": (-9, [])}])
+    report = {"flaky": [], "failed": []}
+    codes = run_all._with_rerun({"flights": ["tests/sitl"], "px4": []}, tmp_path, {}, [],
+                                lambda args, ids: ids, report)
+    assert codes == {"flights": -9, "px4": 0}
+    assert report == {"flaky": [], "failed": [f"[flights] {A} (rerun exit -9)"]}
+
+
+def test_failed_node_ids_are_each_listed_once() -> None:
+    assert run_all.failed_node_ids([A, A.replace("FAILED", "ERROR")]) == [
+        "tests/sitl/t.py::test_a[px4]"]
