@@ -312,8 +312,9 @@ class Supervisor:
         self._pilot_waiting = False
         self._stale_offboard = False  # OFFBOARD found at start: not ours until selected again
         self._has_engaged = False  # once we commanded, never arm or take off again
-        self._autopilot_takeoff = False  # in TAKEOFF: its takeoff mode, then nothing but Hold
-        self._climb_mode: Mode | None = None  # in TAKEOFF: the mode the autopilot climbs in
+        # in TAKEOFF: the takeoff mode last seen armed (a Hold after AUTO.TAKEOFF is PX4's
+        # hand-over, after GUIDED the pilot's)
+        self._climb_mode: Mode | None = None
         self._engage_modes = _ENGAGE_MODES  # modes that are not a takeover in PRESTREAM/ENGAGING
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
         self.limits = params.limits  # in effect: link_loss_coast_s at least the autopilot's
@@ -347,7 +348,6 @@ class Supervisor:
         self.state = to
         self._has_engaged = self._has_engaged or to in ENGAGED
         if to is State.TAKEOFF:
-            self._autopilot_takeoff = False
             self._climb_mode = obs.mode if obs.armed and obs.mode in _CLIMB_MODES else None
         if to not in (State.FLYING, State.GUARD):
             self._progress = None  # braking / holding is no failure to progress
@@ -637,14 +637,12 @@ class Supervisor:
         row 26). The flight's altitude hold then takes it to the waypoint's altitude."""
         alt = self._alt_m(obs)
         target = self.params.takeoff_alt_m
-        self._autopilot_takeoff = obs.mode is Mode.TAKEOFF or (
-            self._autopilot_takeoff and obs.mode is Mode.HOLD)
         if obs.in_air and alt >= 0.9 * target:
             self._go(obs, State.PRESTREAM, "takeoff_done", alt_m=f"{alt:.2f}")
             return Setpoint.ZERO
         handover_m = max(target - TAKEOFF_HANDOVER_M, 0.5 * target, self.limits.alt_min_m)
-        if (self._autopilot_takeoff and obs.mode is Mode.HOLD and obs.in_air and obs.armed
-                and alt >= handover_m):
+        if (self._climb_mode is Mode.TAKEOFF and obs.mode is Mode.HOLD and obs.in_air
+                and obs.armed and alt >= handover_m):
             self._go(obs, State.PRESTREAM, "autopilot_takeoff_done", alt_m=f"{alt:.2f}")
             return Setpoint.ZERO
         if not obs.armed and self._in_state_s(obs) > self.params.request_retry_s * 3:
