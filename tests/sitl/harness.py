@@ -90,6 +90,24 @@ def daemon_log_tail(workdir: Path) -> str:
     return err.read_text()[-3000:] if err.is_file() else ""
 
 
+def proxy_argv(world: str, autopilot_url: str, daemon_port: int,
+               record: Path | None = None) -> list[str]:
+    """``scp-sim proxy`` casting ``world`` between the firmware at ``autopilot_url`` and the
+    daemon's UDP port (``record``: its ground-truth record file)."""
+    return [str(BIN / "scp-sim"), "proxy", "--world", world, "--autopilot-url", autopilot_url,
+            "--companion-url", f"udpout:127.0.0.1:{daemon_port}",
+            *(["--record", str(record)] if record is not None else []), "--log-level", "WARNING"]
+
+
+def flight_states(logs: Path) -> list[dict]:
+    """The state rows of the newest flight log in ``logs`` ([] before there is one)."""
+    files = sorted(logs.glob("flight-*.jsonl"))
+    if not files:
+        return []
+    return [r for r in (json.loads(line) for line in files[-1].read_text().splitlines()
+                        if '"kind":"state"' in line)]
+
+
 _PARAM_READ = re.compile(r"autopilot param (\w+)=([0-9.]+) s: a link loss coasts")
 
 
@@ -156,9 +174,7 @@ def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
         daemon_port = free_udp_port()
         logs.append((tmp / "proxy.log").open("w"))
         procs.append(firmware.popen(
-            [str(BIN / "scp-sim"), "proxy", "--world", world, "--autopilot-url", firmware.url,
-             "--companion-url", f"udpout:127.0.0.1:{daemon_port}",
-             "--record", str(tmp / "record.json"), "--log-level", "WARNING"],
+            proxy_argv(world, firmware.url, daemon_port, tmp / "record.json"),
             cwd=REPO, stdout=logs[-1], stderr=subprocess.STDOUT))
         logs.append((tmp / "companion.err").open("w"))
         logs.append((tmp / "companion.out").open("w"))

@@ -32,7 +32,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from companion.cli.processes import free_udp_port, stop_process
 from companion.mission.geo import project_ne_m, unproject_deg
 from sim_bridge.sitl import mission_client
-from tests.sitl.harness import BIN, REPO, SitlFlight, _result, _wait, start_firmware
+from tests.sitl.harness import (
+    BIN,
+    REPO,
+    SitlFlight,
+    _result,
+    _wait,
+    proxy_argv,
+    start_firmware,
+)
 
 WORLD = "forest_a"
 POINTS = [(4.5, 2.2, 1.5), (11.0, -1.5, 2.0), (18.0, 0.0, 1.5)]  # north, east, alt (m)
@@ -171,9 +179,7 @@ def fly_mission(source: str, kind: str, tmp: Path, timeout_s: float = 150.0,
         port = free_udp_port()
         logs.append((tmp / "proxy.log").open("w"))
         procs.append(firmware.popen(
-            [str(BIN / "scp-sim"), "proxy", "--world", WORLD, "--autopilot-url", firmware.url,
-             "--companion-url", f"udpout:127.0.0.1:{port}", "--record",
-             str(tmp / "record.json"), "--log-level", "WARNING"],
+            proxy_argv(WORLD, firmware.url, port, tmp / "record.json"),
             cwd=REPO, stdout=logs[-1], stderr=subprocess.STDOUT))
         logs.append((tmp / "companion.err").open("w"))
         daemon = firmware.popen(

@@ -55,7 +55,7 @@ def _pump(name: str, proc: subprocess.Popen, failures: list[str]) -> None:
 def _run(parts: dict[str, list[str]], out: Path, env: dict, argv: list[str],
          failures: dict[str, list[str]]) -> dict[str, int]:
     """The parts' pytest processes side by side; their exit codes. Each part's failed tests'
-    summary lines (``pytest -rfE``) go to ``failures[part]``."""
+    summary lines go to ``failures[part]``."""
     procs = {}
     for name, args in parts.items():
         procs[name] = subprocess.Popen(

@@ -20,13 +20,12 @@ import json
 import math
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 
 from companion.cli.processes import free_udp_port, stop_process
 from companion.link.modes import mode_name
-from tests.sitl.harness import BIN, REPO, _daemon_argv, start_firmware
+from tests.sitl.harness import REPO, _daemon_argv, flight_states, proxy_argv, start_firmware
 
 
 def _param_set(gcs, name: str, value: float, timeout_s: float = 3.0):
@@ -80,14 +79,6 @@ def _clearance_m(track_ne_m: np.ndarray, cylinders: list, radius_m: float) -> fl
     return float(d.min()) - radius_m
 
 
-def _flight_states(logs: Path) -> list[dict]:
-    files = sorted(logs.glob("flight-*.jsonl"))
-    if not files:
-        return []
-    return [r for r in (json.loads(line) for line in files[-1].read_text().splitlines()
-                        if '"kind":"state"' in line)]
-
-
 def test_gps_loss_on_arducopter(tmp_path):
     gcs_port = free_udp_port()
     firmware = start_firmware("arducopter", tmp_path, gcs_port=gcs_port)
@@ -101,16 +92,14 @@ def test_gps_loss_on_arducopter(tmp_path):
         files.append((tmp_path / "proxy.log").open("w"))
         t_proxy = time.monotonic()  # the proxy's record clock starts a little after this
         procs.append(firmware.popen(
-            [str(BIN / "scp-sim"), "proxy", "--world", "forest_a", "--autopilot-url",
-             firmware.url, "--companion-url", f"udpout:127.0.0.1:{daemon_port}",
-             "--record", str(tmp_path / "record.json"), "--log-level", "WARNING"],
+            proxy_argv("forest_a", firmware.url, daemon_port, tmp_path / "record.json"),
             cwd=REPO, stdout=files[-1], stderr=subprocess.STDOUT))
         files.append((tmp_path / "companion.err").open("w"))
         daemon = firmware.popen(_daemon_argv(tmp_path, "forest_a", daemon_port, 240.0),
                                 cwd=REPO, stdout=subprocess.DEVNULL, stderr=files[-1])
         procs.append(daemon)
         deadline = time.monotonic() + 150.0
-        while not any(r["to_state"] == "FLYING" for r in _flight_states(tmp_path / "logs")):
+        while not any(r["to_state"] == "FLYING" for r in flight_states(tmp_path / "logs")):
             assert time.monotonic() < deadline and daemon.poll() is None, "never FLYING"
             gcs.recv_match(blocking=True, timeout=0.2)  # keep its socket drained
         t_flying = time.monotonic()
@@ -168,7 +157,7 @@ def test_gps_loss_on_arducopter(tmp_path):
         firmware.stop()
         for fh in files:
             fh.close()
-    states = _flight_states(tmp_path / "logs")
+    states = flight_states(tmp_path / "logs")
     t0 = next(r["t"] for r in states if r["to_state"] == "FLYING")
     # daemon log time -> seconds after GPS off (FLYING was seen within one 0.2 s poll)
     off_s = t0 + (t_off - t_flying)

@@ -13,7 +13,6 @@ on the stand-in's matching personality.
 from __future__ import annotations
 
 import contextlib
-import json
 import subprocess
 import time
 from collections.abc import Iterator
@@ -23,7 +22,15 @@ import pytest
 
 from companion.cli.processes import free_udp_port, stop_process
 from companion.link.modes import ARDUCOPTER_MODE_NUMBERS, mode_name, px4_custom_mode
-from tests.sitl.harness import BIN, REPO, STANDIN_BOOT_S, _daemon_argv, start_firmware
+from tests.sitl.harness import (
+    BIN,
+    REPO,
+    STANDIN_BOOT_S,
+    _daemon_argv,
+    flight_states,
+    proxy_argv,
+    start_firmware,
+)
 
 WORLD = "forest_a"
 CLIMBED_M = 0.3  # the pilot's switch comes this far up, well short of either takeoff's end
@@ -50,10 +57,8 @@ def _vehicle(kind: str, target: str, tmp: Path) -> Iterator[tuple[object, subpro
     try:
         if target == "sitl":
             firmware = start_firmware(kind, tmp, gcs_port=gcs_port)
-            procs.append(firmware.popen(
-                [str(BIN / "scp-sim"), "proxy", "--world", WORLD, "--autopilot-url",
-                 firmware.url, "--companion-url", f"udpout:127.0.0.1:{daemon_port}",
-                 "--log-level", "WARNING"], cwd=REPO, stdout=logs[1], stderr=subprocess.STDOUT))
+            procs.append(firmware.popen(proxy_argv(WORLD, firmware.url, daemon_port), cwd=REPO,
+                                        stdout=logs[1], stderr=subprocess.STDOUT))
             gcs = firmware.connect(firmware.gcs_url)
             daemon = firmware.popen(argv, cwd=REPO, stdout=subprocess.DEVNULL, stderr=logs[0])
         else:
@@ -78,9 +83,7 @@ def _vehicle(kind: str, target: str, tmp: Path) -> Iterator[tuple[object, subpro
 
 
 def _states(tmp: Path) -> list[tuple[str, str, str]]:
-    files = sorted((tmp / "logs").glob("flight-*.jsonl"))
-    rows = [json.loads(line) for line in files[-1].read_text().splitlines()] if files else []
-    return [(r["from_state"], r["to_state"], r["reason"]) for r in rows if r["kind"] == "state"]
+    return [(r["from_state"], r["to_state"], r["reason"]) for r in flight_states(tmp / "logs")]
 
 
 @pytest.mark.parametrize("target", ["sitl", "scp-sim"])
