@@ -319,6 +319,8 @@ class Supervisor:
         self.prestream_s = params.prestream_s  # in effect: params.prestream_s or the autopilot's
         self.limits = params.limits  # in effect: link_loss_coast_s at least the autopilot's
         self._link_lost_s: float | None = None
+        # since when setpoints went out every tick, link up (None: the last tick sent none)
+        self._streaming_since_s: float | None = None
         # (waypoint, distance to it, since when) at the last progress toward it
         self._progress: tuple[tuple[float, ...], float, float] | None = None
 
@@ -429,6 +431,10 @@ class Supervisor:
             self._entered_s = obs.now_s
         setpoint = self._advance(obs)
         vel = self._velocity(obs, setpoint)
+        if vel is None or not obs.link_alive:
+            self._streaming_since_s = None
+        elif self._streaming_since_s is None:
+            self._streaming_since_s = obs.now_s
         return Decision(
             state=self.state,
             setpoint=setpoint,
@@ -654,11 +660,16 @@ class Supervisor:
         return Setpoint.NONE
 
     def _s_prestream(self, obs: Observation) -> Setpoint:
+        """Stream zero velocity until setpoints have gone out prestream_s, then ask for
+        OFFBOARD / GUIDED. The stream a brake or a hold kept up counts: after a hold the
+        autopilot's own position hold (PX4's drifts with its estimate) is left at once."""
         if obs.mode is Mode.OFFBOARD:
             self._go(obs, State.FLYING, "offboard_already")
             return Setpoint.ZERO
-        if self._in_state_s(obs) >= self.prestream_s:
-            self._go(obs, State.ENGAGING, "prestream_done")
+        since_s = self._streaming_since_s
+        streamed_s = 0.0 if since_s is None else obs.now_s - since_s
+        if streamed_s >= self.prestream_s:
+            self._go(obs, State.ENGAGING, "prestream_done", streamed_s=f"{streamed_s:.1f}")
             self._request(obs, Request.ENGAGE)
         return Setpoint.ZERO
 

@@ -180,9 +180,23 @@ class Flight:
         raise AssertionError(f"no {state} within {timeout_s} s: {self.tail()}")
 
     def tail(self) -> str:
+        """What a failure message needs: the daemon's last status lines and state changes, and
+        the simulator's last events (a crash, a disarm, a mode change and why)."""
         if not self.err.closed:
             self.err.flush()
-        return (self.tmp / "companion.err").read_text()[-1500:]
+        parts = [(self.tmp / "companion.err").read_text()[-800:]]
+        logs = sorted((self.tmp / "logs").glob("flight-*.jsonl"))
+        if logs:
+            rows = [json.loads(line) for line in logs[-1].read_text().splitlines()
+                    if '"kind":"state"' in line and line.endswith("}")][-6:]
+            parts.append("daemon states:\n" + "\n".join(
+                f"  t={r['t']:.2f} {r['from_state']}->{r['to_state']} {r.get('reason', '')}"
+                for r in rows))
+        if self.record.exists():
+            events = json.loads(self.record.read_text())["events"][-8:]
+            parts.append("sim events:\n" + "\n".join(
+                f"  t={e['time_s']:.2f} {e['kind']} {e['text']}" for e in events))
+        return "\n".join(parts)
 
 
 def check_clean_arrival(f: Flight, rc: int) -> dict:

@@ -299,6 +299,8 @@ def test_link_loss_reengages_when_configured():
     assert d.state is State.WAIT_DATA
     d = sup.step(obs(5.05, mode=Mode.HOLD))
     assert d.state is State.PRESTREAM and d.setpoint is Setpoint.NONE
+    d = sup.step(obs(5.1, mode=Mode.HOLD))
+    assert d.state is State.PRESTREAM and d.setpoint is Setpoint.ZERO  # the stream starts
     d = sup.step(obs(5.6, mode=Mode.HOLD))
     assert d.state is State.ENGAGING
     d = sup.step(obs(5.7))

@@ -67,6 +67,7 @@ def test_link_loss_reengage_from_the_failsafe_mode_is_still_allowed():
     assert sup.step(obs(1.0, link_alive=False)).state is State.WAIT_LINK
     sup.step(obs(5.0, mode=Mode.OTHER))
     assert sup.step(obs(5.05, mode=Mode.OTHER)).state is State.PRESTREAM
+    assert sup.step(obs(5.1, mode=Mode.OTHER)).setpoint is Setpoint.ZERO  # the stream starts
     assert sup.step(obs(5.6, mode=Mode.OTHER)).state is State.ENGAGING
     assert sup.step(obs(5.7)).state is State.FLYING
     assert math.isfinite(sup.step(obs(5.75)).vel_ned_m_s[0])

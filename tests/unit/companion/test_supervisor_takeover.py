@@ -67,3 +67,31 @@ def test_takeoff_mode_then_hold_is_ours_during_prestream():
     assert sup.step(obs(3.0, mode=Mode.TAKEOFF, **up)).state is State.PRESTREAM
     assert sup.step(obs(3.2, mode=Mode.HOLD, **up)).state is State.PRESTREAM
     assert sup.step(obs(3.6, mode=Mode.HOLD, **up)).state is State.ENGAGING
+
+
+def test_after_a_hold_the_stream_kept_up_counts_as_the_prestream():
+    """Zero velocity went out through the brake and the hold: OFFBOARD is asked for at the
+    first PRESTREAM tick, not prestream_s later (PX4's Hold drifts with its estimate)."""
+    sup = Supervisor(SupervisorParams(hold_after_stale_s=0.0, prestream_s=1.0))
+    assert engage(sup).state is State.FLYING  # streaming from t = 0.05
+    for t in (1.0, 1.1, 1.5):
+        d = sup.step(obs(t, scan_age_s=t, mode=Mode.HOLD if t > 1.1 else Mode.OFFBOARD))
+        assert d.setpoint is Setpoint.ZERO
+    assert d.state is State.HOLDING
+    d = sup.step(obs(1.6, mode=Mode.HOLD))
+    assert d.state is State.PRESTREAM and d.setpoint is Setpoint.ZERO
+    d = sup.step(obs(1.65, mode=Mode.HOLD))
+    assert d.state is State.ENGAGING and d.requests == (Request.ENGAGE,)
+
+
+def test_a_stream_that_stopped_starts_the_prestream_again():
+    """Back from a link loss the autopilot heard nothing meanwhile: prestream_s anew."""
+    sup = Supervisor(SupervisorParams(reengage_after_link_loss=True, prestream_s=2.0))
+    engage(sup)
+    assert sup.step(obs(1.0, link_alive=False)).state is State.WAIT_LINK
+    sup.step(obs(2.0, mode=Mode.HOLD))
+    assert sup.step(obs(2.05, mode=Mode.HOLD)).state is State.PRESTREAM
+    for t in np.arange(2.1, 4.05, 0.05):
+        d = sup.step(obs(float(t), mode=Mode.HOLD))
+        assert d.state is State.PRESTREAM and d.setpoint is Setpoint.ZERO
+    assert sup.step(obs(4.15, mode=Mode.HOLD)).state is State.ENGAGING
