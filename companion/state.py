@@ -26,6 +26,12 @@ from companion.link.events import (
     VehicleStatus,
 )
 
+# A scan is placed by the odometry around its time; past the newest (or before the oldest)
+# sample it is placed by that sample moved on with its velocity for at most this long. Beyond,
+# the estimator has stopped reporting (a freeze repeats one sample) and the scan has no pose:
+# the vehicle has flown on, and points placed by the last one would sit where it was then.
+POSE_EXTRAPOLATION_MAX_S = 0.25
+
 
 @dataclass(frozen=True)
 class Pose:
@@ -120,16 +126,20 @@ class VehicleStateTracker:
         return math.inf if self.status_time_s is None else max(0.0, now_s - self.status_time_s)
 
     def pose_at(self, time_s: float) -> Pose | None:
-        """Pose interpolated at time_s from the odometry history (clamped to its ends)."""
+        """Pose at time_s: interpolated in the odometry history, moved on with the velocity
+        of its end sample up to POSE_EXTRAPOLATION_MAX_S past either end, None beyond (or
+        before any odometry)."""
         hist = self._odometry_history
         if not hist:
             return None
-        if time_s <= hist[0].time_s:
-            o = hist[0]
-            return Pose(o.time_s, np.array(o.pos_ned_m), o.yaw_rad)
-        if time_s >= hist[-1].time_s:
-            o = hist[-1]
-            return Pose(o.time_s, np.array(o.pos_ned_m), o.yaw_rad)
+        end = hist[0] if time_s <= hist[0].time_s else (
+            hist[-1] if time_s >= hist[-1].time_s else None)
+        if end is not None:
+            dt_s = time_s - end.time_s
+            if abs(dt_s) > POSE_EXTRAPOLATION_MAX_S:
+                return None
+            pos = np.asarray(end.pos_ned_m) + np.asarray(end.vel_ned_m_s) * dt_s
+            return Pose(time_s, pos, end.yaw_rad)
         times = [o.time_s for o in hist]
         i = bisect.bisect_right(times, time_s)
         a, b = hist[i - 1], hist[i]

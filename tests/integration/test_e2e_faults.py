@@ -339,7 +339,8 @@ def test_odometry_freeze_then_nan_burst(tmp_path, timed):
     """The estimator hangs 3 s at sim second 10 (the same LOCAL_POSITION_NED / ODOMETRY
     repeated, timestamps and all), then sends NaN positions for 1 s at 22: brake, ask for
     hold, come back; neither the catch-up after the freeze nor the NaN gap is taken for an
-    estimator reset."""
+    estimator reset, and the scans of the freeze (10 Hz) are not placed by the frozen
+    position: the vehicle flies on meanwhile."""
     f = Flight(tmp_path, "px4", sim_args=("--odom-freeze", "10:3", "--nan-burst", "22:1"))
     rc = f.wait(180)
     s = check_clean_arrival(f, rc)
@@ -353,3 +354,4 @@ def test_odometry_freeze_then_nan_burst(tmp_path, timed):
           f"{s['setpoint_gap_max_ms']:.0f} ms, flight {s['flight_time_s']:.1f} s")
     assert "HOLDING" in [st for _, st, _ in states]
     assert out.count("estimator reset") == 0
+    assert s["rejected"].get("scan_without_pose", 0) >= 20
