@@ -173,6 +173,9 @@ def _add_proxy_parser(sub: argparse._SubParsersAction) -> None:
                    "state (PX4 HIL_STATE_QUATERNION, ArduPilot SIM_STATE) where it gives one, "
                    "else its estimate (default truth); or always the estimate "
                    "(LOCAL_POSITION_NED)")
+    q.add_argument("--scan-outage", type=_window, default=(0.0, 0.0), metavar="AT:DUR",
+                   help="send no scans for DUR s from AT s after the companion's first "
+                   "setpoint (a LiDAR outage in flight)")
     q.add_argument("--seed", type=int, default=0)
     _add_common(q)
 

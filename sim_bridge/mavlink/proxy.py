@@ -33,6 +33,11 @@ together with GPS_GLOBAL_ORIGIN, see :mod:`sim_bridge.mavlink.truth`); until the
 and ATTITUDE, which the companion requests from ArduPilot itself; PX4 streams them by
 default). Scans are cast from that place and the record is kept of it; the record's summary
 says which (``position_source``) and, on truth, how far the estimate was from it.
+
+A LiDAR outage for tests on real firmware (``--scan-outage AT:DUR``): no scans for DUR
+seconds from AT seconds after the companion's first SET_POSITION_TARGET_LOCAL_NED (its
+pre-stream, a moment before it flies), so the outage falls in the flight whatever the
+firmware's boot and takeoff took.
 """
 
 from __future__ import annotations
@@ -177,12 +182,18 @@ class ProxyParams:
     truth_rate_hz: float = 50.0
     truth_request_s: float = 1.0  # ask again this often until the truth flows
     truth_stale_s: float = 0.5  # the estimate again when the truth is this old
+    scan_outage_at_s: float = 0.0  # after the companion's first setpoint
+    scan_outage_s: float = 0.0  # 0: no outage
 
     def __post_init__(self) -> None:
         for name in ("lidar_rate_hz", "truth_rate_hz", "truth_request_s", "truth_stale_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
+        for name in ("scan_outage_at_s", "scan_outage_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if not 1 <= self.scan_compid <= 255:
             raise ValueError(f"scan_compid must be in [1, 255], got {self.scan_compid}")
 
@@ -219,6 +230,8 @@ class Proxy:
         self.dropped_bad = 0
         self.kept_back = 0  # from the autopilot, for the proxy only (see _ours)
         self.scans_sent = 0
+        self._first_setpoint_s: float | None = None
+        self._in_outage = False
 
     def stop(self) -> None:
         self._stop = True
@@ -324,8 +337,20 @@ class Proxy:
                 "p95": round(float(np.percentile(err, 95)), 3),
                 "max": round(float(np.max(err)), 3)}
 
+    def _outage(self, now_s: float) -> bool:
+        """Whether now_s is in the scan outage (its start and end go into the record)."""
+        p, first = self.params, self._first_setpoint_s
+        inside = (p.scan_outage_s > 0.0 and first is not None
+                  and 0.0 <= now_s - first - p.scan_outage_at_s < p.scan_outage_s)
+        if inside != self._in_outage:
+            self._in_outage = inside
+            self.record.add_event(now_s, "scan_outage", "start" if inside else "end")
+            log.warning("scan outage %s", "start" if inside else "end")
+        return inside
+
     def _send_scan(self, now_s: float) -> None:
-        if self._mav is None or self.pos_ned_m is None or self.yaw_rad is None:
+        if (self._mav is None or self.pos_ned_m is None or self.yaw_rad is None
+                or self._outage(now_s)):
             return
         scan = cast_scan(self.world.cylinders, self.pos_ned_m[:2], self.yaw_rad, self.lidar,
                          self.rng)
@@ -352,6 +377,9 @@ class Proxy:
             if self.signing is not None and msg.get_type() != "BAD_DATA" and \
                     not self.signing.accept(msg, "companion"):
                 continue
+            if self._first_setpoint_s is None and \
+                    msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                self._first_setpoint_s = now_s
             self._forward(msg, self.autopilot, "to_autopilot")
         self._request_truth(now_s)
         if now_s >= self._next_scan_s:
@@ -388,7 +416,9 @@ def run_proxy(args: argparse.Namespace) -> int:
         print(f"scp-sim proxy: {exc}", file=sys.stderr)
         return 1
     params = ProxyParams(lidar_rate_hz=args.lidar_rate, lidar_sectors=args.lidar_sectors,
-                         lidar_fine=args.lidar_fine, truth=args.position == "truth")
+                         lidar_fine=args.lidar_fine, truth=args.position == "truth",
+                         scan_outage_at_s=args.scan_outage[0],
+                         scan_outage_s=args.scan_outage[1])
     proxy = Proxy(world, ap, comp, params, LidarParams(), np.random.default_rng(args.seed),
                   signing)
     install_stop(proxy.stop)

@@ -91,12 +91,13 @@ def daemon_log_tail(workdir: Path) -> str:
 
 
 def proxy_argv(world: str, autopilot_url: str, daemon_port: int,
-               record: Path | None = None) -> list[str]:
+               record: Path | None = None, extra: tuple[str, ...] = ()) -> list[str]:
     """``scp-sim proxy`` casting ``world`` between the firmware at ``autopilot_url`` and the
-    daemon's UDP port (``record``: its ground-truth record file)."""
+    daemon's UDP port (``record``: its ground-truth record file; ``extra``: more options)."""
     return [str(BIN / "scp-sim"), "proxy", "--world", world, "--autopilot-url", autopilot_url,
             "--companion-url", f"udpout:127.0.0.1:{daemon_port}",
-            *(["--record", str(record)] if record is not None else []), "--log-level", "WARNING"]
+            *(["--record", str(record)] if record is not None else []), *extra,
+            "--log-level", "WARNING"]
 
 
 def flight_states(logs: Path) -> list[dict]:
@@ -163,10 +164,10 @@ def _wait(daemon: subprocess.Popen, timeout_s: float) -> int:
 
 def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
         timeout_s: float = 240.0, cost: dict | None = None,
-        supervisor: dict | None = None) -> SitlFlight:
+        supervisor: dict | None = None, proxy_args: tuple[str, ...] = ()) -> SitlFlight:
     """One flight on the firmware, from its boot to the daemon's exit (``world``: a preset's
     name or a world file; ``cost`` / ``supervisor``: planner.cost / supervisor keys for the
-    daemon's mission)."""
+    daemon's mission; ``proxy_args``: more ``scp-sim proxy`` options)."""
     procs: list[subprocess.Popen] = []
     logs = []
     firmware = start_firmware(kind, tmp, guid_timeout_s)
@@ -174,7 +175,7 @@ def fly(kind: str, world: str, tmp: Path, guid_timeout_s: float | None = None,
         daemon_port = free_udp_port()
         logs.append((tmp / "proxy.log").open("w"))
         procs.append(firmware.popen(
-            proxy_argv(world, firmware.url, daemon_port, tmp / "record.json"),
+            proxy_argv(world, firmware.url, daemon_port, tmp / "record.json", proxy_args),
             cwd=REPO, stdout=logs[-1], stderr=subprocess.STDOUT))
         logs.append((tmp / "companion.err").open("w"))
         logs.append((tmp / "companion.out").open("w"))
