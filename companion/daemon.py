@@ -409,7 +409,7 @@ class Daemon:
         return self._assembler.add_scan(scan)
 
     def _on_scan(self, scan: ObstacleScan) -> None:
-        pose = self.state.pose_at(scan.time_s)
+        pose = self.state.pose_at(scan.time_s, self.supervisor.params.odometry_timeout_s)
         if pose is None:
             self._count("scan_without_pose")
             return

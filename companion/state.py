@@ -26,12 +26,6 @@ from companion.link.events import (
     VehicleStatus,
 )
 
-# A scan is placed by the odometry around its time; past the newest (or before the oldest)
-# sample it is placed by that sample moved on with its velocity for at most this long. Beyond,
-# the estimator has stopped reporting (a freeze repeats one sample) and the scan has no pose:
-# the vehicle has flown on, and points placed by the last one would sit where it was then.
-POSE_EXTRAPOLATION_MAX_S = 0.25
-
 
 @dataclass(frozen=True)
 class Pose:
@@ -125,21 +119,26 @@ class VehicleStateTracker:
     def heartbeat_age_s(self, now_s: float) -> float:
         return math.inf if self.status_time_s is None else max(0.0, now_s - self.status_time_s)
 
-    def pose_at(self, time_s: float) -> Pose | None:
-        """Pose at time_s: interpolated in the odometry history, moved on with the velocity
-        of its end sample up to POSE_EXTRAPOLATION_MAX_S past either end, None beyond (or
-        before any odometry)."""
+    def pose_at(self, time_s: float, max_gap_s: float = math.inf) -> Pose | None:
+        """Pose at time_s: interpolated in the odometry history, its end sample up to
+        max_gap_s past either end, None beyond (or before any odometry).
+
+        The end sample as it is, not moved on with its velocity: a late odometry may mean a
+        vehicle that flew on (a delayed link) or one that did not (SITL's clock stalling with
+        its physics; PX4 SITL's odometry came up to 0.4 s behind the scans), and that cannot
+        be told here. Beyond max_gap_s (the odometry timeout) the estimator has stopped
+        reporting; a freeze repeats one sample while the vehicle flies on, and a scan placed
+        by it would sit where the vehicle was then.
+        """
         hist = self._odometry_history
         if not hist:
             return None
         end = hist[0] if time_s <= hist[0].time_s else (
             hist[-1] if time_s >= hist[-1].time_s else None)
         if end is not None:
-            dt_s = time_s - end.time_s
-            if abs(dt_s) > POSE_EXTRAPOLATION_MAX_S:
+            if abs(time_s - end.time_s) > max_gap_s:
                 return None
-            pos = np.asarray(end.pos_ned_m) + np.asarray(end.vel_ned_m_s) * dt_s
-            return Pose(time_s, pos, end.yaw_rad)
+            return Pose(end.time_s, np.array(end.pos_ned_m), end.yaw_rad)
         times = [o.time_s for o in hist]
         i = bisect.bisect_right(times, time_s)
         a, b = hist[i - 1], hist[i]

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from companion.link.events import LandedStateChanged, LinkStatus, Odometry
-from companion.state import POSE_EXTRAPOLATION_MAX_S, VehicleStateTracker
+from companion.state import VehicleStateTracker
 
 
 def odom(t, north=0.0, yaw=0.0, alt=1.0, vn=0.0):
@@ -33,37 +33,28 @@ def test_pose_interpolation_wraps_yaw():
     tr.update(odom(1.0, yaw=-math.pi + 0.1))
     p = tr.pose_at(0.5)
     assert abs(abs(p.yaw_rad) - math.pi) < 1e-9
-    assert tr.pose_at(-0.1).yaw_rad == pytest.approx(math.pi - 0.1)
-    assert tr.pose_at(1.1).yaw_rad == pytest.approx(-math.pi + 0.1)
+    assert tr.pose_at(-3.0).yaw_rad == pytest.approx(math.pi - 0.1)
+    assert tr.pose_at(9.0).yaw_rad == pytest.approx(-math.pi + 0.1)
 
 
 def test_history_is_bounded():
     tr = VehicleStateTracker(history_s=1.0)
     for i in range(100):
         tr.update(odom(i * 0.1))
-    assert tr.pose_at(8.9) is not None
-    assert tr.pose_at(8.9 - POSE_EXTRAPOLATION_MAX_S - 0.01) is None  # forgotten
-
-
-def test_past_the_newest_sample_the_pose_moves_on_with_its_velocity_for_a_moment():
-    tr = VehicleStateTracker()
-    tr.update(odom(0.0, north=0.0, vn=2.0))
-    tr.update(odom(0.1, north=0.2, vn=2.0, yaw=0.3))
-    p = tr.pose_at(0.2)
-    assert p.time_s == 0.2 and p.pos_ned_m[0] == pytest.approx(0.4)
-    assert p.yaw_rad == pytest.approx(0.3)
-    assert tr.pose_at(-0.05).pos_ned_m[0] == pytest.approx(-0.1)
+    assert tr.pose_at(0.0).time_s >= 8.9 - 1e-9
+    assert tr.pose_at(0.0, max_gap_s=0.5) is None  # forgotten
 
 
 def test_an_estimator_that_stopped_reporting_gives_no_pose():
     """A freeze repeats one sample (same time): a scan 1 s later would be placed where the
-    vehicle was 1 s ago."""
+    vehicle was 1 s ago. Within the gap, the end sample as it is."""
     tr = VehicleStateTracker()
     for _ in range(3):
         tr.update(odom(5.0, north=3.0, vn=1.0))
-    assert tr.pose_at(5.0 + POSE_EXTRAPOLATION_MAX_S) is not None
-    assert tr.pose_at(5.0 + POSE_EXTRAPOLATION_MAX_S + 0.01) is None
-    assert tr.pose_at(6.0) is None
+    p = tr.pose_at(5.4, max_gap_s=0.5)
+    assert p.time_s == 5.0 and p.pos_ned_m[0] == 3.0
+    assert tr.pose_at(5.51, max_gap_s=0.5) is None
+    assert tr.pose_at(4.49, max_gap_s=0.5) is None
 
 
 def test_in_air_from_landed_state_or_altitude():
