@@ -122,7 +122,7 @@ def _table(path: Path) -> str:
             "flight_time_s", "avg_speed_mps", "path_length_m", "truth_min_clearance_m",
             "daemon_min_clearance_m", "collisions")
     lines = [" | ".join(head)]
-    for r in sorted(rows, key=lambda r: (r["firmware"], r["world"], str(r["guid_timeout_s"]),
+    for r in sorted(rows, key=lambda r: (r["firmware"], r["world"], str(r.get("guid_timeout_s")),
                                             r["target"], r["attempt"])):
         lines.append(" | ".join(str(round(v, 3) if isinstance(v, float) else v)
                                 for v in (r.get(k) for k in head)))

@@ -31,7 +31,8 @@ AFTER_S = 5.0
 def test_scan_outage_brakes_holds_and_reengages_at_once(tmp_path, kind):
     f = fly(kind, "forest_a", tmp_path,
             proxy_args=("--scan-outage", f"{OUTAGE_AT_S:g}:{OUTAGE_S:g}"))
-    row = f.row() | {"world": "forest_a scan outage"}
+    row = f.row() | {"world": "forest_a scan outage",
+                     "guid_timeout_s": 3.0 if kind == "arducopter" else None}
     print("SITL_FLIGHT " + json.dumps(row))
     if os.environ.get(RESULTS_ENV):
         with Path(os.environ[RESULTS_ENV]).open("a") as out:

@@ -33,9 +33,13 @@ def test_table_lists_flights_and_says_when_none(tmp_path) -> None:
     path.write_text(json.dumps({"firmware": "px4", "target": "sitl", "world": "forest_a",
                                 "guid_timeout_s": None, "rc": 0, "reached": True,
                                 "flight_time_s": 28.5521}) + "\n")
+    with path.open("a") as out:  # a row without guid_timeout_s is listed too
+        out.write(json.dumps({"firmware": "px4", "target": "sitl", "world": "forest_c",
+                              "rc": 0}) + "\n")
     lines = run_all._table(path).splitlines()
     assert lines[0].startswith("firmware | target | world")
     assert lines[1].startswith("px4 | sitl | forest_a | None | 1 | 0 | None | True | 28.552")
+    assert lines[2].startswith("px4 | sitl | forest_c | None | 1 | 0")
 
 
 def test_failed_node_ids_split_at_the_first_separator() -> None:
