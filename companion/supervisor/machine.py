@@ -657,13 +657,6 @@ class Supervisor:
             self._fail(obs, State.FAILED, "takeoff_timeout", alt_m=f"{alt:.2f}")
         elif not obs.in_air and obs.mode is not Mode.TAKEOFF:
             self._request(obs, Request.TAKEOFF)
-        elif (self._climb_mode is Mode.TAKEOFF and obs.mode in (Mode.TAKEOFF, Mode.HOLD)
-              and obs.in_air and obs.armed):
-            # PX4's AUTO.TAKEOFF and the Hold it hands over to ignore it; streamed through the
-            # climb, it is the pre-stream OFFBOARD needs, so that Hold (which drifts with PX4's
-            # estimate) is left at once. Never in ArduPilot's GUIDED takeoff (OFFBOARD here):
-            # a velocity would end it.
-            return Setpoint.ZERO
         return Setpoint.NONE
 
     def _s_prestream(self, obs: Observation) -> Setpoint:

@@ -192,8 +192,11 @@ class Flight:
             parts.append("daemon states:\n" + "\n".join(
                 f"  t={r['t']:.2f} {r['from_state']}->{r['to_state']} {r.get('reason', '')}"
                 for r in rows))
-        if self.record.exists():
+        try:
             events = json.loads(self.record.read_text())["events"][-8:]
+        except (OSError, ValueError, KeyError):  # not written (yet), or half written
+            events = []
+        if events:
             parts.append("sim events:\n" + "\n".join(
                 f"  t={e['time_s']:.2f} {e['kind']} {e['text']}" for e in events))
         return "\n".join(parts)

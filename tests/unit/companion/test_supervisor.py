@@ -41,43 +41,6 @@ def test_waits_for_link_then_data():
     assert d.state is State.FLYING and d.setpoint is Setpoint.PLAN
 
 
-def to_takeoff(sup: Supervisor) -> None:
-    """From the ground to TAKEOFF by t = 0.05 (auto_arm_takeoff)."""
-    ground = dict(mode=Mode.OTHER, armed=False, in_air=False, pos_ned_m=np.zeros(3))
-    sup.step(obs(-0.2, **ground))
-    sup.step(obs(-0.1, **ground))
-    sup.step(obs(0.05, **dict(ground, armed=True)))
-    assert sup.state is State.TAKEOFF
-
-
-def test_zero_velocity_streams_through_px4s_takeoff_as_the_prestream():
-    """PX4's AUTO.TAKEOFF ignores setpoints; streamed through the climb, OFFBOARD is asked
-    for as soon as the takeoff hands over, with no second in its drifting Hold."""
-    sup = Supervisor(SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0,
-                                      prestream_s=1.0))
-    to_takeoff(sup)
-    climbing = dict(mode=Mode.TAKEOFF, in_air=True, pos_ned_m=np.array([0, 0, -0.5]))
-    for t in (0.1, 0.6, 1.1):
-        d = sup.step(obs(t, **climbing))
-        assert d.state is State.TAKEOFF and d.setpoint is Setpoint.ZERO and d.requests == ()
-    # PX4 hands over to Hold a little below the hand-over altitude: still streaming
-    d = sup.step(obs(1.15, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -0.7])))
-    assert d.state is State.TAKEOFF and d.setpoint is Setpoint.ZERO
-    d = sup.step(obs(1.2, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -1.9])))
-    assert d.state is State.PRESTREAM
-    d = sup.step(obs(1.25, mode=Mode.HOLD, pos_ned_m=np.array([0, 0, -1.9])))
-    assert d.state is State.ENGAGING and d.requests == (Request.ENGAGE,)
-
-
-def test_nothing_streams_through_ardupilots_guided_takeoff():
-    """ArduCopter climbs in GUIDED (OFFBOARD here): a velocity setpoint would end its takeoff."""
-    sup = Supervisor(SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0))
-    to_takeoff(sup)
-    climbing = dict(mode=Mode.OFFBOARD, in_air=True, pos_ned_m=np.array([0, 0, -0.5]))
-    for t in (0.1, 0.6, 1.1):
-        assert sup.step(obs(t, **climbing)).setpoint is Setpoint.NONE
-
-
 def test_auto_arm_takeoff_prestream_engage_sequence():
     p = SupervisorParams(auto_arm_takeoff=True, takeoff_alt_m=2.0, prestream_s=1.0)
     sup = Supervisor(p)
@@ -94,7 +57,8 @@ def test_auto_arm_takeoff_prestream_engage_sequence():
     armed = dict(ground, armed=True)
     d = sup.step(obs(1.4, **armed))
     assert d.state is State.TAKEOFF and d.requests == (Request.TAKEOFF,)
-    d = sup.step(obs(2.0, **dict(armed, mode=Mode.TAKEOFF)))  # spinning up, on the ground
+    d = sup.step(obs(3.0, **dict(armed, mode=Mode.TAKEOFF, in_air=True,
+                                  pos_ned_m=np.array([0, 0, -1.0]))))
     assert d.state is State.TAKEOFF and d.setpoint is Setpoint.NONE and d.requests == ()
     up = dict(armed, mode=Mode.HOLD, in_air=True, pos_ned_m=np.array([0, 0, -1.9]))
     d = sup.step(obs(4.0, **up))
