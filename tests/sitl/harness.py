@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import re
 import subprocess
 import sys
@@ -82,6 +83,18 @@ class SitlFlight:
         out = self.workdir / "companion.out"
         found = _PARAM_READ.search(out.read_text()) if out.is_file() else None
         return None if found is None else (found[1], float(found[2]))
+
+
+RESULTS_ENV = "SCP_SITL_RESULTS"  # make test-sitl's flights.jsonl, when run_all runs the tests
+
+
+def report_flight(row: dict[str, Any], shown: dict[str, Any] | None = None) -> None:
+    """Print a flight's row (with ``shown``, figures only the output needs) and add the row
+    to the results file run_all prints its table from."""
+    print("SITL_FLIGHT " + json.dumps(row | (shown or {})))
+    if os.environ.get(RESULTS_ENV):
+        with Path(os.environ[RESULTS_ENV]).open("a") as out:
+            out.write(json.dumps(row) + "\n")
 
 
 def daemon_log_tail(workdir: Path) -> str:

@@ -34,11 +34,10 @@ from pathlib import Path
 import pytest
 
 from sim_bridge.sitl.firmware import missing_reason
-from tests.sitl.harness import daemon_log_tail
+from tests.sitl.harness import RESULTS_ENV, daemon_log_tail
 
 REPO = Path(__file__).resolve().parents[2]
 GROUPS = ("px4", "arducopter")
-RESULTS_ENV = "SCP_SITL_RESULTS"
 
 
 def _pump(name: str, proc: subprocess.Popen, failures: list[str]) -> None:

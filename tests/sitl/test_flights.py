@@ -8,14 +8,10 @@ and any trunk (ArduCopter 0.2 m; PX4 0 m, no contact; on the firmware and its st
 alike), and the daemon's own clearance figure within 0.1 m of the truth.
 """
 
-import json
-import os
-from pathlib import Path
 
 import pytest
 
-from tests.sitl.harness import MIN_CLEARANCE_M, TRUTH_SOURCE, fly, fly_standin
-from tests.sitl.run_all import RESULTS_ENV
+from tests.sitl.harness import MIN_CLEARANCE_M, TRUTH_SOURCE, fly, fly_standin, report_flight
 
 CLEARANCE_AGREEMENT_M = 0.1
 
@@ -31,10 +27,7 @@ CLEARANCE_AGREEMENT_M = 0.1
 def test_daemon_flies_through_forest(tmp_path, target, kind, world, guid_timeout_s):
     f = (fly if target == "sitl" else fly_standin)(kind, world, tmp_path, guid_timeout_s)
     row = f.row() | {"guid_timeout_s": guid_timeout_s or (3.0 if kind == "arducopter" else None)}
-    print("SITL_FLIGHT " + json.dumps(row))
-    if os.environ.get(RESULTS_ENV):
-        with Path(os.environ[RESULTS_ENV]).open("a") as out:
-            out.write(json.dumps(row) + "\n")
+    report_flight(row)
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
     # the daemon read the link-loss timeout from the firmware (PARAM_REQUEST_READ)
     expected = ("COM_OF_LOSS_T", 1.0) if kind == "px4" else ("GUID_TIMEOUT", row["guid_timeout_s"])

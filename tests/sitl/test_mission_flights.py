@@ -4,15 +4,11 @@ autopilot``) flies it through forest_a via ``scp-sim proxy``, and the same scrip
 daemon's STATUSTEXT lines (routed by the firmware from the companion's link to its own).
 About 50 s (PX4) and 80 s (ArduCopter, most of it its EKF start) of wall time."""
 
-import json
-import os
-from pathlib import Path
 
 import pytest
 
-from tests.sitl.harness import MIN_CLEARANCE_M
+from tests.sitl.harness import MIN_CLEARANCE_M, report_flight
 from tests.sitl.mission_flight import fly_mission
-from tests.sitl.run_all import RESULTS_ENV
 
 
 @pytest.mark.parametrize("kind", ["px4", "arducopter"])
@@ -21,10 +17,7 @@ def test_ground_station_uploads_the_daemon_flies_it(tmp_path, kind):
     f = m.flight
     row = f.row() | {"guid_timeout_s": 1.0 if kind == "arducopter" else None,
                      "world": f"{f.world} (autopilot mission)"}
-    print("SITL_FLIGHT " + json.dumps(row | {"projection": m.projection_m, "home": m.home}))
-    if os.environ.get(RESULTS_ENV):
-        with Path(os.environ[RESULTS_ENV]).open("a") as out:
-            out.write(json.dumps(row) + "\n")
+    report_flight(row, {"projection": m.projection_m, "home": m.home})
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
     assert f.summary["waypoints_reached"] == 3, f.summary
     assert f.ground_truth["collisions"] == 0, row

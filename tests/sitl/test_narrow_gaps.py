@@ -7,8 +7,6 @@ On PX4 it reached in 6 of 9 flights while the point memory smeared the trunks by
 estimate error, 8 of 8 since (docs/results.md, issue 10 fourth round).
 About 45 s (PX4) and 80 s (ArduCopter) of wall time each."""
 
-import json
-import os
 from pathlib import Path
 
 import pytest
@@ -16,8 +14,7 @@ import yaml
 
 from sim_bridge.physics.forest import lattice_forest
 from sim_bridge.physics.world import save_world
-from tests.sitl.harness import fly
-from tests.sitl.run_all import RESULTS_ENV
+from tests.sitl.harness import fly, report_flight
 
 REPO = Path(__file__).resolve().parents[2]
 # body to trunk, by the ground truth; PX4 SITL placed by its SIH truth flew this lattice at
@@ -40,10 +37,7 @@ def test_narrow_gap_profile_crosses_plantation_rows(tmp_path, kind):
             cost=narrow_gap_profile())
     row = f.row() | {"world": "lattice_g1.5_s1 (narrow-gap profile)",
                      "guid_timeout_s": 1.0 if kind == "arducopter" else None}
-    print("SITL_FLIGHT " + json.dumps(row))
-    if os.environ.get(RESULTS_ENV):
-        with Path(os.environ[RESULTS_ENV]).open("a") as out:
-            out.write(json.dumps(row) + "\n")
+    report_flight(row)
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
     assert f.ground_truth["collisions"] == 0, row
     assert f.ground_truth["min_clearance_m"] >= MIN_CLEARANCE_M[kind], row

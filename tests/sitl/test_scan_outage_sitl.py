@@ -11,15 +11,11 @@ Judged by the daemon's flight log and the proxy's ground truth: from the outage'
 AFTER_S past its end the vehicle keeps MIN_CLEARANCE_M (ArduCopter 0.2 m, PX4 no contact).
 """
 
-import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.sitl.harness import MIN_CLEARANCE_M, flight_states, fly
-from tests.sitl.run_all import RESULTS_ENV
+from tests.sitl.harness import MIN_CLEARANCE_M, flight_states, fly, report_flight
 
 OUTAGE_AT_S, OUTAGE_S = 6.0, 3.5  # stale 0.6 s in, the hold 2 s later, 0.9 s in the hold
 REENGAGE_WITHIN_S = 0.2  # HOLDING -> PRESTREAM -> ENGAGING: a tick or two, no pre-stream
@@ -33,10 +29,7 @@ def test_scan_outage_brakes_holds_and_reengages_at_once(tmp_path, kind):
             proxy_args=("--scan-outage", f"{OUTAGE_AT_S:g}:{OUTAGE_S:g}"))
     row = f.row() | {"world": "forest_a scan outage",
                      "guid_timeout_s": 3.0 if kind == "arducopter" else None}
-    print("SITL_FLIGHT " + json.dumps(row))
-    if os.environ.get(RESULTS_ENV):
-        with Path(os.environ[RESULTS_ENV]).open("a") as out:
-            out.write(json.dumps(row) + "\n")
+    report_flight(row)
     assert f.rc == 0 and f.summary.get("reached"), (row, f.tail())
     outage = [(e["text"], e["time_s"]) for e in f.record["events"] if e["kind"] == "scan_outage"]
     assert [text for text, _ in outage] == ["start", "end"], f.record["events"]

@@ -7,11 +7,8 @@ time, most of it the EKF start). PX4 SITL here predates MAV_SIGN_CFG: it neither
 checks (about 15 s)."""
 
 import json
-import os
-from pathlib import Path
 
-from tests.sitl.harness import MIN_CLEARANCE_M
-from tests.sitl.run_all import RESULTS_ENV
+from tests.sitl.harness import MIN_CLEARANCE_M, report_flight
 from tests.sitl.signing_flight import fly_signed_arducopter, probe_px4
 
 
@@ -20,10 +17,7 @@ def test_signed_flight_on_arducopter_and_a_stranger_is_ignored(tmp_path):
     f, facts = r.flight, r.facts
     row = f.row() | {"guid_timeout_s": 1.0}
     print("SITL_SIGNING " + json.dumps(facts))
-    print("SITL_FLIGHT " + json.dumps(row | {"rejected": f.summary.get("rejected")}))
-    if os.environ.get(RESULTS_ENV):
-        with Path(os.environ[RESULTS_ENV]).open("a") as out:
-            out.write(json.dumps(row) + "\n")
+    report_flight(row, {"rejected": f.summary.get("rejected")})
     # the firmware once keyed: signs on every link with the channel as link id (Copter
     # streams little unasked: a few frames a second on these links; on SERIAL1 the daemon
     # refused none of thousands) ...

@@ -128,3 +128,16 @@ def test_a_rerun_that_broke_keeps_the_first_failures_and_fails(monkeypatch, tmp_
 def test_failed_node_ids_are_each_listed_once() -> None:
     assert run_all.failed_node_ids([A, A.replace("FAILED", "ERROR")]) == [
         "tests/sitl/t.py::test_a[px4]"]
+
+
+def test_a_reported_flight_is_printed_and_added_to_the_results(tmp_path, monkeypatch,
+                                                               capsys) -> None:
+    from tests.sitl.harness import RESULTS_ENV, report_flight
+
+    path = tmp_path / "flights.jsonl"
+    monkeypatch.setenv(RESULTS_ENV, str(path))
+    report_flight({"firmware": "px4", "rc": 0}, {"home": [1, 2]})
+    report_flight({"firmware": "arducopter", "rc": 0})
+    assert [json.loads(line) for line in path.read_text().splitlines()] == [
+        {"firmware": "px4", "rc": 0}, {"firmware": "arducopter", "rc": 0}]
+    assert 'SITL_FLIGHT {"firmware": "px4", "rc": 0, "home": [1, 2]}' in capsys.readouterr().out
